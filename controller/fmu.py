@@ -1,0 +1,120 @@
+"""DsmcController: the DSMC law as an FMI 2.0 Co-Simulation slave (pythonfmu).
+
+Samples are taken at t_k = k Ts only; between them the outputs are held.
+
+computation_delay = false (direct feedthrough): at a sample instant the outputs
+are computed from the inputs set there, so a master that sets the inputs and
+then reads the outputs at t_k (Gauss-Seidel) applies the torque without delay.
+Reading again, or setting the same inputs again, gives the same values; only
+doStep commits the sample.
+
+computation_delay = true: the sample taken at t_k (from the inputs present when
+doStep(t_k, .) is called) appears at the outputs from t_(k+1) on.  The outputs
+then never depend on the current inputs, so every master sees the same thing.
+All outputs (tau, s, e, q_d) always describe the one sample whose torque is at
+the outputs; before the first such sample they are tau = s = e = 0 and q_d at
+the start time.
+
+A doStep that would cross a sample instant without landing on it returns
+fmi2Discard with an error naming Ts and the step.
+"""
+from __future__ import annotations
+
+from pythonfmu import DefaultExperiment, Fmi2Slave
+from pythonfmu.enums import Fmi2Status
+
+from controller import dsmc, variables
+from plant import fmi_shell
+
+_TIME_TOL = 1e-9  # relative to Ts: how close to k Ts a time must be to be the sample instant
+
+
+class DsmcController(Fmi2Slave):
+    author = "scara-cosim"
+    description = variables.DESCRIPTION
+    default_experiment = DefaultExperiment(start_time=0.0, stop_time=20.0,
+                                           step_size=variables.ROWS["Ts"].start)
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.state = fmi_shell.State(variables.TABLE)
+        self.t = 0.0
+        self.k = 0                # index of the next sample to take
+        self.law = None
+        self.held = None          # sample at the outputs between instants
+        self.pending = None       # computation_delay: sample taken, shown from the next instant
+        self._cache = (None, None)
+        fmi_shell.register(self, variables.TABLE, "controller", self.state, self._output)
+
+    def _blank(self, t: float) -> dsmc.Sample:
+        p = self.state.params
+        r1, r2, _, _ = dsmc.Reference(p["ref_offset1"], p["ref_amp1"], p["ref_offset2"],
+                                      p["ref_amp2"], p["ref_omega"]).at(t)
+        return dsmc.Sample(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, r1, r2)
+
+    def setup_experiment(self, start_time, stop_time=None, tolerance=None):
+        self.t = start_time
+
+    def exit_initialization_mode(self):
+        for msg in fmi_shell.check_parameters("controller", self.state, variables.validate):
+            self.log(msg, Fmi2Status.warning)
+        p = self.state.params
+        ref = dsmc.Reference(p["ref_offset1"], p["ref_amp1"], p["ref_offset2"], p["ref_amp2"], p["ref_omega"])
+        self.law = dsmc.Dsmc(p["Ts"], p["lambda"], p["phi"], p["gamma"], p["alpha"], ref,
+                             variables.coefficients(p))
+        Ts = p["Ts"]
+        k = round(self.t / Ts)
+        self.k = k if abs(self.t - k * Ts) <= _TIME_TOL * Ts or k * Ts > self.t else k + 1
+        self.held = self._blank(self.t)
+        self.state.initialized = True
+
+    # -- outputs -----------------------------------------------------------
+    def _at_instant(self) -> bool:
+        Ts = self.law.Ts
+        return abs(self.t - self.k * Ts) <= _TIME_TOL * Ts
+
+    def _current(self) -> dsmc.Sample:
+        """The sample that the law gives now from the current inputs (not committed)."""
+        u = self.state.inputs
+        key = (self.k, u["q1"], u["q2"], u["qd1"], u["qd2"])
+        if self._cache[0] != key:
+            self._cache = (key, self.law.compute(*key))
+        return self._cache[1]
+
+    def _output(self, name: str) -> float:
+        if self.law is None:           # before initialisation: blank sample at the start time
+            return getattr(self._blank(self.t), name)
+        if not self.state.params["computation_delay"] and self._at_instant():
+            return getattr(self._current(), name)
+        return getattr(self.held, name)
+
+    # -- stepping ----------------------------------------------------------
+    def do_step(self, current_time, step_size):
+        Ts = self.law.Ts
+        if not step_size > 0.0:
+            self.log(f"controller: doStep step size {step_size!r} s must be > 0", Fmi2Status.error)
+            return False
+        if abs(current_time - self.t) > _TIME_TOL * max(Ts, abs(self.t)):
+            self.log(f"controller: doStep at t = {current_time!r} s, but the controller is at "
+                     f"t = {self.t!r} s", Fmi2Status.error)
+            return False
+        at_instant = self._at_instant()
+        k_next = self.k + 1 if at_instant else self.k
+        t_end = current_time + step_size
+        if t_end > k_next * Ts + _TIME_TOL * Ts:
+            self.log(f"controller: the step from t = {current_time!r} s of {step_size!r} s crosses the "
+                     f"sample instant {k_next * Ts!r} s without landing on it (Ts = {Ts!r} s): every "
+                     f"sample instant k Ts must be a communication point", Fmi2Status.error)
+            return False
+        if at_instant:
+            sample = self._current()
+            self.law.commit(sample)
+            if self.state.params["computation_delay"]:
+                self.pending = sample
+            else:
+                self.held = sample
+            self.k = k_next
+        self.t = t_end
+        if self.pending is not None and self._at_instant():
+            self.held, self.pending = self.pending, None
+        return True

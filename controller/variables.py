@@ -1,0 +1,85 @@
+"""The DsmcController FMU's variables: the one table of names, start values, units and ranges.
+
+Defaults are the thesis' Fig. 13-18 design (SPEC sections 2 and 4) and a nominal
+model equal to the plant's defaults.  Standard library only.
+"""
+from __future__ import annotations
+
+from typing import Any, Dict, List, Tuple
+
+from plant import dynamics, spec
+BOOLEAN, INPUT, OUTPUT, PARAMETER, REAL, Variable = (spec.BOOLEAN, spec.INPUT, spec.OUTPUT, spec.PARAMETER, spec.REAL, spec.Variable)
+
+MODEL_NAME = "DsmcController"
+DESCRIPTION = ("Discrete-time sliding mode controller (DSMC) for the two-link SCARA arm, "
+               "sampled at t_k = k Ts with zero-order hold")
+
+TABLE: Tuple[Variable, ...] = (
+    Variable("Ts", PARAMETER, REAL, 0.01, "s", "(0, inf)", "Sampling period"),
+    Variable("lambda", PARAMETER, REAL, 5.0, "1/s", "(0, inf)", "Slope of the sliding line s = ev + lambda e"),
+    Variable("phi", PARAMETER, REAL, 0.02, "rad/s", "(0, inf)", "Boundary layer thickness in s"),
+    Variable("gamma", PARAMETER, REAL, 0.01, "rad/s", "[0, inf)",
+             "Bound of the model error and disturbance in s, per sample"),
+    Variable("alpha", PARAMETER, REAL, 0.5, "", "(0, 2)", "Reaching gain (0 < alpha < 2)"),
+    Variable("computation_delay", PARAMETER, BOOLEAN, False, "", "",
+             "false: the torque computed at t_k is output at t_k (direct feedthrough); "
+             "true: it appears at the outputs from t_(k+1) on"),
+    Variable("J1", PARAMETER, REAL, 10.0, "kg.m2", "[0, inf)", "Nominal model: own moment of inertia of link 1"),
+    Variable("J2", PARAMETER, REAL, 5.0, "kg.m2", "[0, inf)", "Nominal model: own moment of inertia of link 2"),
+    Variable("M1", PARAMETER, REAL, 1.0, "kg", "[0, inf)", "Nominal model: mass of link 1"),
+    Variable("M2", PARAMETER, REAL, 0.5, "kg", "[0, inf)", "Nominal model: mass of link 2"),
+    Variable("L1", PARAMETER, REAL, 1.0, "m", "[0, inf)", "Nominal model: length of link 1"),
+    Variable("l1", PARAMETER, REAL, 0.5, "m", "[0, inf)", "Nominal model: centre of mass of link 1 from joint 1"),
+    Variable("l2", PARAMETER, REAL, 0.3, "m", "[0, inf)", "Nominal model: centre of mass of link 2 from joint 2"),
+    Variable("grav", PARAMETER, REAL, 0.0, "m/s2", "[0, inf)", "Nominal model: gravity along -y"),
+    Variable("ref_offset1", PARAMETER, REAL, 0.0, "rad", "", "Reference of joint 1: q1_d = ref_offset1 - ref_amp1 cos(ref_omega t)"),
+    Variable("ref_amp1", PARAMETER, REAL, 1.0, "rad", "", "Reference of joint 1: amplitude"),
+    Variable("ref_offset2", PARAMETER, REAL, 2.0, "rad", "", "Reference of joint 2: q2_d = ref_offset2 - ref_amp2 cos(ref_omega t)"),
+    Variable("ref_amp2", PARAMETER, REAL, 1.0, "rad", "", "Reference of joint 2: amplitude"),
+    Variable("ref_omega", PARAMETER, REAL, 1.0, "rad/s", "", "Reference angular frequency"),
+    Variable("q1", INPUT, REAL, 0.0, "rad", "", "Measured angle of joint 1"),
+    Variable("q2", INPUT, REAL, 0.0, "rad", "", "Measured angle of joint 2"),
+    Variable("qd1", INPUT, REAL, 0.0, "rad/s", "", "Measured rate of joint 1"),
+    Variable("qd2", INPUT, REAL, 0.0, "rad/s", "", "Measured rate of joint 2"),
+    Variable("tau1", OUTPUT, REAL, None, "N.m", "", "Commanded torque of joint 1 (held between samples)"),
+    Variable("tau2", OUTPUT, REAL, None, "N.m", "", "Commanded torque of joint 2 (held between samples)"),
+    Variable("s1", OUTPUT, REAL, None, "rad/s", "", "Sliding variable of joint 1, s = ev + lambda e, of the sample output"),
+    Variable("s2", OUTPUT, REAL, None, "rad/s", "", "Sliding variable of joint 2 of the sample output"),
+    Variable("e1", OUTPUT, REAL, None, "rad", "", "Tracking error q1 - q1_d of the sample output"),
+    Variable("e2", OUTPUT, REAL, None, "rad", "", "Tracking error q2 - q2_d of the sample output"),
+    Variable("q1_d", OUTPUT, REAL, None, "rad", "", "Reference angle of joint 1 at the instant of the sample output"),
+    Variable("q2_d", OUTPUT, REAL, None, "rad", "", "Reference angle of joint 2 at the instant of the sample output"),
+)
+
+ROWS = spec.by_name(TABLE)
+INPUTS = tuple(v.name for v in TABLE if v.causality == INPUT)
+OUTPUTS = tuple(v.name for v in TABLE if v.causality == OUTPUT)
+# outputs that depend directly on the inputs (when computation_delay = false)
+FEEDTHROUGH = ("tau1", "tau2", "s1", "s2", "e1", "e2")
+NOMINAL = ("J1", "J2", "M1", "M2", "L1", "l1", "l2")
+
+
+def coefficients(values: Dict[str, Any]) -> dynamics.Coefficients:
+    """The nominal model's lumped constants from a full set of controller parameter values."""
+    return dynamics.coefficients(*(values[n] for n in NOMINAL), values["grav"])
+
+
+def validate(values: Dict[str, Any]) -> Tuple[List[str], List[str]]:
+    """(errors, warnings) for a full set of controller parameter values; each message one line."""
+    errors = spec.check_values("controller", TABLE, values)
+    warnings: List[str] = []
+    if errors:
+        return errors, warnings
+    why = dynamics.inertia_problem(coefficients(values))
+    if why:
+        errors.append(f"controller (nominal model): J1, J2, M1, M2, L1, l1, l2 = "
+                      f"{', '.join(repr(values[n]) for n in NOMINAL)}: {why}")
+    phi, gamma, alpha = values["phi"], values["gamma"], values["alpha"]
+    if not phi > gamma:
+        warnings.append(f"controller.phi = {phi!r} is not > controller.gamma = {gamma!r}: "
+                        f"the thesis requires phi > gamma")
+    beta = alpha + gamma / phi
+    if not 0.0 < beta < 2.0:
+        warnings.append(f"controller beta = alpha + gamma/phi = {beta:g} is outside (0, 2): "
+                        f"the thesis requires 0 < beta < 2 inside the boundary layer")
+    return errors, warnings

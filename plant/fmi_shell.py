@@ -1,0 +1,86 @@
+"""What the two FMU classes share: their variables registered from a ``spec`` table.
+
+Parameters are ``fixed`` (set before initialisation; a later set is refused),
+inputs are checked to be finite when set, outputs are read through a getter
+the FMU class supplies.  pythonfmu turns an exception raised here into
+fmi2Fatal with the exception's message logged; see README, "Status codes".
+Standard library and pythonfmu only (bundled into both FMUs).
+"""
+from __future__ import annotations
+
+import math
+from typing import Any, Callable, Dict, Iterable
+
+from pythonfmu import Boolean, Fmi2Causality, Fmi2Initial, Fmi2Variability, Integer, Real
+
+from plant import spec
+
+_KINDS = {spec.REAL: Real, spec.INTEGER: Integer, spec.BOOLEAN: Boolean}
+
+
+class State:
+    """Parameter and input values of one FMU instance, and whether it is initialised."""
+
+    def __init__(self, table: Iterable[spec.Variable]) -> None:
+        self.params: Dict[str, Any] = {v.name: v.start for v in table if v.causality == spec.PARAMETER}
+        self.inputs: Dict[str, float] = {v.name: float(v.start) for v in table if v.causality == spec.INPUT}
+        self.initialized = False
+
+
+def register(slave: Any, table: Iterable[spec.Variable], section: str, state: State,
+             output: Callable[[str], Any]) -> None:
+    """Register every row of ``table`` as an FMI variable of ``slave``."""
+    for var in table:
+        kind = _KINDS[var.type]
+        if var.causality == spec.PARAMETER:
+            slave.register_variable(kind(
+                var.name, causality=Fmi2Causality.parameter, variability=Fmi2Variability.fixed,
+                initial=Fmi2Initial.exact, description=var.description,
+                getter=_param_getter(state, var.name), setter=_param_setter(state, section, var)))
+        elif var.causality == spec.INPUT:
+            slave.register_variable(kind(
+                var.name, causality=Fmi2Causality.input, variability=Fmi2Variability.continuous,
+                description=var.description,
+                getter=_input_getter(state, var.name), setter=_input_setter(state, section, var)))
+        else:
+            variability = Fmi2Variability.continuous if var.type == spec.REAL else Fmi2Variability.discrete
+            slave.register_variable(kind(
+                var.name, causality=Fmi2Causality.output, variability=variability,
+                description=var.description, getter=_output_getter(output, var.name)))
+
+
+def _param_getter(state: State, name: str) -> Callable[[], Any]:
+    return lambda: state.params[name]
+
+
+def _param_setter(state: State, section: str, var: spec.Variable) -> Callable[[Any], None]:
+    def setter(value: Any) -> None:
+        if state.initialized:
+            raise ValueError(f"{section}.{var.name} is a fixed parameter: set it before initialisation")
+        state.params[var.name] = value
+    return setter
+
+
+def _input_getter(state: State, name: str) -> Callable[[], float]:
+    return lambda: state.inputs[name]
+
+
+def _input_setter(state: State, section: str, var: spec.Variable) -> Callable[[float], None]:
+    def setter(value: float) -> None:
+        if not math.isfinite(value):
+            raise ValueError(f"{section} input {var.name} = {value!r} is not finite "
+                             f"(allowed: any finite number, {var.unit or '1'})")
+        state.inputs[var.name] = value
+    return setter
+
+
+def _output_getter(output: Callable[[str], Any], name: str) -> Callable[[], Any]:
+    return lambda: output(name)
+
+
+def check_parameters(section: str, state: State, validate: Callable) -> list:
+    """Raise ValueError naming every bad parameter value; return the warnings to log."""
+    errors, warnings = validate(state.params)
+    if errors:
+        raise ValueError("; ".join(errors))
+    return warnings

@@ -2,11 +2,15 @@
 
 Samples are taken at t_k = k Ts only; between them the outputs are held.
 
-computation_delay = false (direct feedthrough): at a sample instant the outputs
-are computed from the inputs set there, so a master that sets the inputs and
-then reads the outputs at t_k (Gauss-Seidel) applies the torque without delay.
-Reading again, or setting the same inputs again, gives the same values; only
-doStep commits the sample.
+computation_delay = false (direct feedthrough): the sample is taken when the
+inputs are set at the sample instant t_k; from then on the outputs are computed
+from those inputs, so a master that sets the inputs and then reads the outputs
+at t_k (Gauss-Seidel) applies the torque without delay.  Until inputs are set at
+t_k the outputs still hold sample k-1: a Jacobi master, which reads the outputs
+before it sets the new inputs, therefore applies each torque exactly one sample
+late (SPEC section 5), the same loop as computation_delay = true.  Reading
+again, or setting the same inputs again, gives the same values; only doStep
+commits the sample (computed from the inputs present at doStep).
 
 computation_delay = true: the sample taken at t_k (from the inputs present when
 doStep(t_k, .) is called) appears at the outputs from t_(k+1) on.  The outputs
@@ -44,6 +48,7 @@ class DsmcController(Fmi2Slave):
         self.held = None          # sample at the outputs between instants
         self.pending = None       # computation_delay: sample taken, shown from the next instant
         self._cache = (None, None)
+        self._sets_on_arrival = 0   # input_sets when the current time was reached
         fmi_shell.register(self, variables.TABLE, "controller", self.state, self._output)
 
     def _blank(self, t: float) -> dsmc.Sample:
@@ -66,6 +71,7 @@ class DsmcController(Fmi2Slave):
         k = round(self.t / Ts)
         self.k = k if abs(self.t - k * Ts) <= _TIME_TOL * Ts or k * Ts > self.t else k + 1
         self.held = self._blank(self.t)
+        self._sets_on_arrival = self.state.input_sets
         self.state.initialized = True
 
     # -- outputs -----------------------------------------------------------
@@ -84,7 +90,8 @@ class DsmcController(Fmi2Slave):
     def _output(self, name: str) -> float:
         if self.law is None:           # before initialisation: blank sample at the start time
             return getattr(self._blank(self.t), name)
-        if not self.state.params["computation_delay"] and self._at_instant():
+        if (not self.state.params["computation_delay"] and self._at_instant()
+                and self.state.input_sets != self._sets_on_arrival):
             return getattr(self._current(), name)
         return getattr(self.held, name)
 
@@ -115,6 +122,7 @@ class DsmcController(Fmi2Slave):
                 self.held = sample
             self.k = k_next
         self.t = t_end
+        self._sets_on_arrival = self.state.input_sets
         if self.pending is not None and self._at_instant():
             self.held, self.pending = self.pending, None
         return True

@@ -25,6 +25,7 @@ class State:
         self.params: Dict[str, Any] = {v.name: v.start for v in table if v.causality == spec.PARAMETER}
         self.inputs: Dict[str, float] = {v.name: float(v.start) for v in table if v.causality == spec.INPUT}
         self.initialized = False
+        self.input_sets = 0     # how many input values have been set so far
 
 
 def register(slave: Any, table: Iterable[spec.Variable], section: str, state: State,
@@ -71,6 +72,7 @@ def _input_setter(state: State, section: str, var: spec.Variable) -> Callable[[f
             raise ValueError(f"{section} input {var.name} = {value!r} is not finite "
                              f"(allowed: any finite number, {var.unit or '1'})")
         state.inputs[var.name] = value
+        state.input_sets += 1
     return setter
 
 

@@ -17,6 +17,8 @@ from orchestrator.errors import UserError
 # subcommand -> module that registers it (imported only when needed, to keep --help fast)
 COMMANDS = {
     "build": "orchestrator.cmd_build",
+    "run": "orchestrator.cmd_run",
+    "plot": "orchestrator.cmd_plot",
 }
 
 DESCRIPTION = """\

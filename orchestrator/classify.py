@@ -1,0 +1,93 @@
+"""The outcome of a run: "converged", "chattering" or "diverged" (one classifier for run, reproduce, sweep).
+
+Thresholds (also written into every summary.json):
+
+* diverged: |q1| or |q2| >= Q_BOUND rad, or |s1| or |s2| >= S_BOUND rad/s, or a
+  non-finite value (the run stops there and records the time), or |s| still
+  growing through the tail: its maximum over the last 10 % of the run is more
+  than GROWTH times that over the 10 % before, and above phi.
+* chattering: over the last 20 % of the run (the tail) s1 or s2 changes sign
+  at least MIN_SIGN_CHANGES times at a non-decaying amplitude: the maximum of
+  |s| over the last 10 % is at least DECAY_RATIO of that over the 10 % before,
+  and at least FLOOR_PHI * phi (so rounding noise about s = 0 is not chattering).
+* converged: everything else (s settles inside the layer, the error decays).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Dict, Tuple
+
+import numpy as np
+
+Q_BOUND = 50.0          # rad
+S_BOUND = 1.0e3         # rad/s
+GROWTH = 3.0
+MIN_SIGN_CHANGES = 10
+DECAY_RATIO = 0.5
+FLOOR_PHI = 1e-3
+TAIL = 0.2              # fraction of the run that is the tail
+
+OUTCOMES = ("converged", "chattering", "diverged")
+
+
+def thresholds() -> Dict[str, float]:
+    """The classifier's constants, for summary.json."""
+    return {"q_bound_rad": Q_BOUND, "s_bound_rad_per_s": S_BOUND, "growth": GROWTH,
+            "min_sign_changes": MIN_SIGN_CHANGES, "decay_ratio": DECAY_RATIO,
+            "floor_phi": FLOOR_PHI, "tail_fraction": TAIL}
+
+
+def out_of_bounds(q1: float, q2: float, s1: float, s2: float) -> bool:
+    """True when a state has passed a divergence bound or is not finite (NaN fails every comparison)."""
+    return not (abs(q1) < Q_BOUND and abs(q2) < Q_BOUND and abs(s1) < S_BOUND and abs(s2) < S_BOUND)
+
+
+@dataclass
+class TailStats:
+    """Statistics over the tail of a run, accumulated chunk by chunk (columns in rad, rad/s)."""
+
+    t_tail: float                      # tail start [s]
+    t_mid: float                       # start of the last half of the tail [s]
+    max_e: float = 0.0
+    max_s: float = 0.0
+    max_s_first: float = 0.0           # max |s| in [t_tail, t_mid)
+    max_s_last: float = 0.0            # max |s| in [t_mid, end]
+    sign_changes: Dict[str, int] = field(default_factory=lambda: {"s1": 0, "s2": 0})
+    _last_sign: Dict[str, float] = field(default_factory=lambda: {"s1": 0.0, "s2": 0.0})
+
+    def update(self, t: np.ndarray, e: Tuple[np.ndarray, np.ndarray], s: Tuple[np.ndarray, np.ndarray]) -> None:
+        """Add rows with times t [s], errors e [rad] and sliding variables s [rad/s]."""
+        mask = t >= self.t_tail
+        if not mask.any():
+            return
+        late = t >= self.t_mid
+        for e_i in e:
+            self.max_e = max(self.max_e, float(np.max(np.abs(e_i[mask]))))
+        for name, s_i in zip(("s1", "s2"), s):
+            a = np.abs(s_i)
+            self.max_s = max(self.max_s, float(np.max(a[mask])))
+            first = mask & ~late
+            if first.any():
+                self.max_s_first = max(self.max_s_first, float(np.max(a[first])))
+            if late.any():
+                self.max_s_last = max(self.max_s_last, float(np.max(a[late])))
+            sg = np.sign(s_i[mask])
+            sg = sg[sg != 0]
+            if sg.size:
+                prev = self._last_sign[name]
+                seq = np.concatenate(([prev], sg)) if prev else sg
+                self.sign_changes[name] += int(np.count_nonzero(seq[1:] != seq[:-1]))
+                self._last_sign[name] = float(sg[-1])
+
+
+def classify(stats: TailStats, phi: float, bound_passed: bool) -> str:
+    """The outcome from the tail statistics; ``phi`` [rad/s] is the controller's boundary layer."""
+    if bound_passed:
+        return "diverged"
+    a1, a2 = stats.max_s_first, stats.max_s_last
+    if a2 > GROWTH * a1 and a2 > phi:
+        return "diverged"
+    changes = max(stats.sign_changes.values())
+    if changes >= MIN_SIGN_CHANGES and a2 >= DECAY_RATIO * a1 and a2 >= FLOOR_PHI * phi:
+        return "chattering"
+    return "converged"

@@ -1,0 +1,112 @@
+"""Locating, checking and extracting the FMU files (extraction cached by content hash)."""
+from __future__ import annotations
+
+import hashlib
+import os
+import shutil
+import tempfile
+import zipfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Dict, Iterable, Optional
+
+from orchestrator.errors import UserError
+
+
+@dataclass(frozen=True)
+class FmuFile:
+    """An FMU read once: its model description, where it is extracted, its variables by name."""
+
+    path: Path
+    model_description: object        # fmpy.model_description.ModelDescription
+    unzipdir: Path
+    variables: Dict[str, object]     # name -> fmpy ScalarVariable
+
+    @property
+    def guid(self) -> str:
+        return self.model_description.guid
+
+    def vr(self, name: str) -> int:
+        """Value reference of the variable ``name``."""
+        return self.variables[name].valueReference
+
+
+def cache_dir() -> Path:
+    """Where extracted FMUs are kept: $SCARA_COSIM_CACHE, else $XDG_CACHE_HOME/scara-cosim, else ~/.cache/scara-cosim."""
+    env = os.environ.get("SCARA_COSIM_CACHE")
+    if env:
+        return Path(env)
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return Path(base) / "scara-cosim"
+
+
+def _digest(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()[:20]
+
+
+def _extract_cached(path: Path, name: str) -> Path:
+    """Extract ``path`` once into the cache (atomic rename, safe with parallel workers)."""
+    root = cache_dir()
+    target = root / f"{name}-{_digest(path)}"
+    if (target / "modelDescription.xml").is_file():
+        return target
+    try:
+        root.mkdir(parents=True, exist_ok=True)
+        tmp = Path(tempfile.mkdtemp(prefix=f".{name}-", dir=root))
+    except OSError:
+        # no writable cache: extract into a private temporary folder for this process
+        tmp = Path(tempfile.mkdtemp(prefix=f"scara-{name}-"))
+        with zipfile.ZipFile(path) as zf:
+            zf.extractall(tmp)
+        return tmp
+    try:
+        with zipfile.ZipFile(path) as zf:
+            zf.extractall(tmp)
+        os.rename(tmp, target)
+    except OSError:
+        shutil.rmtree(tmp, ignore_errors=True)
+        if not (target / "modelDescription.xml").is_file():
+            raise
+    return target
+
+
+def open_fmu(path: Path, model: str, required: Iterable[str]) -> FmuFile:
+    """Read and extract the FMU at ``path``, checking that it is the ``model`` FMU with ``required`` variables."""
+    from fmpy import read_model_description
+
+    path = Path(path)
+    if not path.is_file():
+        raise UserError(f"FMU {path} does not exist (run 'scara-cosim build')")
+    try:
+        md = read_model_description(str(path))
+    except zipfile.BadZipFile:
+        raise UserError(f"FMU {path} is not a valid FMU archive (not a zip file or truncated); "
+                        f"rebuild it with 'scara-cosim build'") from None
+    except Exception as exc:  # fmpy raises plain exceptions for missing/invalid XML
+        raise UserError(f"FMU {path} has no valid modelDescription.xml ({exc}); "
+                        f"rebuild it with 'scara-cosim build'") from None
+    if md.fmiVersion != "2.0" or md.coSimulation is None:
+        raise UserError(f"FMU {path} is not an FMI 2.0 Co-Simulation FMU")
+    if md.modelName != model:
+        raise UserError(f"FMU {path} is a {md.modelName!r} FMU, expected {model!r}")
+    variables = {v.name: v for v in md.modelVariables}
+    missing = [n for n in required if n not in variables]
+    if missing:
+        raise UserError(f"FMU {path} lacks the variables {', '.join(missing)}: it is not a {model} "
+                        f"FMU of this version; rebuild it with 'scara-cosim build'")
+    try:
+        unzipdir = _extract_cached(path, model)
+    except (zipfile.BadZipFile, OSError) as exc:
+        raise UserError(f"FMU {path} cannot be extracted: {exc}") from None
+    return FmuFile(path, md, unzipdir, variables)
+
+
+def default_paths(fmu_dir: Optional[Path] = None) -> Dict[str, Path]:
+    """Paths of the two FMUs in ``fmu_dir`` (default: the project's fmus/)."""
+    from orchestrator import build
+    d = Path(fmu_dir) if fmu_dir else build.DEFAULT_OUT
+    return {m: d / f"{m}.fmu" for m in build.MODELS}

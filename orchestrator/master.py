@@ -1,0 +1,296 @@
+"""The master algorithm: the plant and controller FMUs co-simulated with fmpy's FMU2Slave.
+
+One controller sample k covers [t_k, t_(k+1)), t_k = k Ts; the plant takes
+``plant_substeps`` communication steps of Ts / plant_substeps inside it.  Every
+communication point is computed from its index (n * h), never summed.
+
+* Gauss-Seidel (default): at t_k, plant outputs -> controller inputs ->
+  controller outputs -> plant inputs, then step the plant (all substeps) and
+  the controller.  A direct-feedthrough controller's torque is applied at once.
+* Jacobi: at t_k, read every output of the last step, then set every input,
+  then step both.  The controller's outputs are read before it sees y(t_k).
+
+The hot loop uses fmpy's fmi2GetReal/fmi2SetReal with preallocated ctypes
+arrays (the plant's first four outputs are the controller's inputs; the
+controller's first two outputs are the plant's torques: they share memory).
+
+An FMU call that fails (Discard, Error, Fatal) stops the run with the FMU's
+logged message and the time reached; such a run is never reported complete.
+"""
+from __future__ import annotations
+
+import ctypes
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable, Dict, List, Optional
+
+from controller import variables as controller_vars
+from orchestrator.fmu_files import FmuFile, default_paths, open_fmu
+from orchestrator.scenario import Scenario
+from plant import spec
+from plant import variables as plant_vars
+
+# what the master moves each step, in this order
+PLANT_OUT = ("q1", "q2", "qd1", "qd2", "qdd1", "qdd2", "E_kin", "E_pot", "E_total", "x_tip", "y_tip")
+CTRL_IN = ("q1", "q2", "qd1", "qd2")          # = PLANT_OUT[:4]
+CTRL_OUT = ("tau1", "tau2", "s1", "s2", "e1", "e2", "q1_d", "q2_d")
+PLANT_IN = ("tau1", "tau2")                    # = CTRL_OUT[:2]
+COLUMNS = ("time",) + PLANT_OUT + CTRL_OUT
+
+_STATUS = ["OK", "WARNING", "DISCARD", "ERROR", "FATAL", "PENDING"]
+
+
+class FmuError(RuntimeError):
+    """An FMU call failed; the message holds the FMU's own log and the time reached."""
+
+    def __init__(self, message: str, time: float):
+        super().__init__(message)
+        self.time = time
+
+
+@dataclass
+class RunInfo:
+    """How a run ended."""
+
+    completed: bool                   # reached stop_time
+    stop_reason: str                  # "completed" | "stopped" (the sink asked) | "fmu_error"
+    t_end: float                      # last communication point reached [s]
+    message: str = ""
+    n_deriv: int = 0                  # plant derivative evaluations
+    log: List[str] = field(default_factory=list)
+
+
+class _Slave:
+    """One FMU instance with logging on and its messages collected."""
+
+    def __init__(self, fmu: FmuFile, name: str, echo: Optional[Callable[[str], None]]):
+        from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
+                               fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+        from fmpy.fmi1 import calloc, free
+
+        self.fmu, self.name, self.echo = fmu, name, echo
+        self.messages: List[str] = []
+        self.slave = FMU2Slave(guid=fmu.guid, unzipDirectory=str(fmu.unzipdir),
+                               modelIdentifier=fmu.model_description.coSimulation.modelIdentifier,
+                               instanceName=name)
+        cb = fmi2CallbackFunctions()
+        cb.logger = fmi2CallbackLoggerTYPE(self._log)
+        cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        try:
+            from fmpy.logging import addLoggerProxy
+            addLoggerProxy(ctypes.byref(cb))
+        except Exception:  # pragma: no cover - fmpy without its proxy: messages unformatted
+            pass
+        self._callbacks = cb      # keep alive as long as the instance
+        self.slave.instantiate(loggingOn=True, callbacks=cb)
+        self.alive = True
+
+    def _log(self, env, instance, status, category, message) -> None:
+        text = message.decode("utf-8", "replace") if message else ""
+        label = _STATUS[status] if 0 <= status < len(_STATUS) else str(status)
+        line = f"[{self.name} {label}] {text}"
+        self.messages.append(line)
+        if self.echo is not None and status != 0:
+            self.echo(line)
+
+    def last_message(self) -> str:
+        return self.messages[-1] if self.messages else "(the FMU logged no message)"
+
+    def set_start_values(self, values: Dict[str, object], table) -> None:
+        rows = spec.by_name(table)
+        reals, ints, bools = [], [], []
+        for name, value in values.items():
+            kind = rows[name].type
+            (reals if kind == spec.REAL else ints if kind == spec.INTEGER else bools).append(
+                (self.fmu.vr(name), value))
+        if reals:
+            self.slave.setReal([v for v, _ in reals], [float(x) for _, x in reals])
+        if ints:
+            self.slave.setInteger([v for v, _ in ints], [int(x) for _, x in ints])
+        if bools:
+            self.slave.setBoolean([v for v, _ in bools], [bool(x) for _, x in bools])
+
+    def close(self) -> None:
+        if not self.alive:
+            return
+        self.alive = False
+        try:
+            self.slave.terminate()
+        except Exception:
+            pass
+        try:
+            self.slave.freeInstance()
+        except Exception:
+            pass
+
+
+def _array(n: int):
+    return (ctypes.c_double * n)()
+
+
+def _vrs(fmu: FmuFile, names) -> ctypes.Array:
+    return (ctypes.c_uint * len(names))(*(fmu.vr(n) for n in names))
+
+
+class Master:
+    """Co-simulates ScaraPlant and DsmcController; reusable for many runs (reset in between)."""
+
+    def __init__(self, plant_fmu: Optional[Path] = None, controller_fmu: Optional[Path] = None,
+                 echo: Optional[Callable[[str], None]] = None):
+        paths = default_paths()
+        self.plant_file = open_fmu(plant_fmu or paths["ScaraPlant"], "ScaraPlant",
+                                   plant_vars.ROWS.keys())
+        self.ctrl_file = open_fmu(controller_fmu or paths["DsmcController"], "DsmcController",
+                                  controller_vars.ROWS.keys())
+        self.echo = echo if echo is not None else (lambda line: print(line, file=sys.stderr))
+        self.plant: Optional[_Slave] = None
+        self.ctrl: Optional[_Slave] = None
+        self._used = False
+        # preallocated exchange buffers
+        self.y = _array(len(PLANT_OUT))
+        self.u = _array(len(CTRL_OUT))
+        self.y_ctrl = (ctypes.c_double * len(CTRL_IN)).from_buffer(self.y)
+        self.u_plant = (ctypes.c_double * len(PLANT_IN)).from_buffer(self.u)
+        self.vr_plant_out = _vrs(self.plant_file, PLANT_OUT)
+        self.vr_plant_in = _vrs(self.plant_file, PLANT_IN)
+        self.vr_ctrl_in = _vrs(self.ctrl_file, CTRL_IN)
+        self.vr_ctrl_out = _vrs(self.ctrl_file, CTRL_OUT)
+        self.vr_nderiv = (ctypes.c_uint * 1)(self.plant_file.vr("n_deriv"))
+
+    @property
+    def guids(self) -> Dict[str, str]:
+        return {"ScaraPlant": self.plant_file.guid, "DsmcController": self.ctrl_file.guid}
+
+    # -- lifecycle ---------------------------------------------------------
+    def _fresh_instances(self) -> None:
+        """Instantiate both FMUs, or reset the live ones (fmi2Reset) for the next run."""
+        for attr, fmu_file, name in (("plant", self.plant_file, "plant"), ("ctrl", self.ctrl_file, "controller")):
+            inst = getattr(self, attr)
+            if inst is not None and inst.alive and self._used:
+                try:
+                    inst.slave.reset()
+                    inst.messages.clear()
+                    continue
+                except Exception:
+                    inst.close()
+            if inst is None or not inst.alive:
+                setattr(self, attr, _Slave(fmu_file, name, self.echo))
+        self._used = True
+
+    def close(self) -> None:
+        """Terminate and free both instances."""
+        for inst in (self.plant, self.ctrl):
+            if inst is not None:
+                inst.close()
+        self.plant = self.ctrl = None
+
+    def __enter__(self) -> "Master":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    # -- one run -----------------------------------------------------------
+    def run(self, sc: Scenario, sink: Callable[[float, ctypes.Array, ctypes.Array], bool],
+            progress: Optional[Callable[[float], None]] = None) -> RunInfo:
+        """Co-simulate ``sc``; ``sink(t, y, u)`` gets every plant communication point and returns
+        False to stop (e.g. divergence).  ``progress(t)`` is called about 200 times per run."""
+        self._fresh_instances()
+        plant, ctrl = self.plant, self.ctrl
+        try:
+            return self._run(sc, plant, ctrl, sink, progress)
+        except KeyboardInterrupt:
+            # the FMUs may be mid-call: never reuse them
+            self.close()
+            raise
+
+    def _run(self, sc, plant: _Slave, ctrl: _Slave, sink, progress) -> RunInfo:
+        Ts = sc.Ts
+        m = sc.experiment["plant_substeps"]
+        n_samples = int(round(sc.experiment["stop_time"] / Ts))
+        stop = n_samples * Ts
+        h = Ts / m
+        t = 0.0
+        phase = "initialisation"
+        try:
+            for inst, values, table in ((plant, sc.plant, plant_vars.TABLE), (ctrl, sc.controller, controller_vars.TABLE)):
+                inst.slave.setupExperiment(startTime=0.0, stopTime=stop)
+                inst.set_start_values(values, table)
+                inst.slave.enterInitializationMode()
+                inst.slave.exitInitializationMode()
+            phase = "stepping"
+            get_p, set_p = plant.slave.fmi2GetReal, plant.slave.fmi2SetReal
+            get_c, set_c = ctrl.slave.fmi2GetReal, ctrl.slave.fmi2SetReal
+            step_p, step_c = plant.slave.fmi2DoStep, ctrl.slave.fmi2DoStep
+            cp, cc = plant.slave.component, ctrl.slave.component
+            y, u, y_c, u_p = self.y, self.u, self.y_ctrl, self.u_plant
+            vpo, vpi, vci, vco = self.vr_plant_out, self.vr_plant_in, self.vr_ctrl_in, self.vr_ctrl_out
+            npo, nco = len(PLANT_OUT), len(CTRL_OUT)
+            jacobi = sc.master["algorithm"] == "jacobi"
+            every = max(1, n_samples // 200)
+            get_p(cp, vpo, npo, y)
+            for k in range(n_samples):
+                t = k * Ts
+                if jacobi:
+                    get_c(cc, vco, nco, u)          # outputs of the last step first
+                    set_c(cc, vci, 4, y_c)
+                    set_p(cp, vpi, 2, u_p)
+                else:
+                    set_c(cc, vci, 4, y_c)
+                    get_c(cc, vco, nco, u)
+                    set_p(cp, vpi, 2, u_p)
+                for j in range(m):
+                    n = k * m + j
+                    tj = n * h
+                    if not sink(tj, y, u):
+                        return self._ended(False, "stopped", tj, "")
+                    step_p(cp, tj, (n + 1) * h - tj, 1)
+                    get_p(cp, vpo, npo, y)
+                step_c(cc, t, (k + 1) * Ts - t, 1)
+                if progress is not None and k % every == 0:
+                    progress(t)
+            t = stop
+            # the final point: the controller's sample at stop_time as the master would use it
+            if jacobi:
+                get_c(cc, vco, nco, u)
+            else:
+                set_c(cc, vci, 4, y_c)
+                get_c(cc, vco, nco, u)
+            if not sink(stop, y, u):
+                return self._ended(False, "stopped", stop, "")
+            if progress is not None:
+                progress(stop)
+            return self._ended(True, "completed", stop, "")
+        except Exception as exc:
+            from fmpy.fmi1 import FMICallException
+            if not isinstance(exc, FMICallException):
+                raise
+            which = self._culprit(plant, ctrl)
+            msg = f"{phase} failed at t = {t:.6g} s: {exc} {which}"
+            if "fatal" in str(exc).lower():
+                for inst in (plant, ctrl):
+                    inst.close()
+            return self._ended(False, "fmu_error", t, msg)
+
+    def _culprit(self, plant: _Slave, ctrl: _Slave) -> str:
+        lines = [m for inst in (plant, ctrl) for m in inst.messages
+                 if not m.split("]")[0].endswith(("OK", "WARNING"))]
+        return lines[-1] if lines else "(no message from the FMUs)"
+
+    def _ended(self, completed: bool, reason: str, t: float, message: str) -> RunInfo:
+        n_deriv = 0
+        if self.plant is not None and self.plant.alive:
+            try:
+                n_deriv = self.plant.slave.getInteger(list(self.vr_nderiv))[0]
+            except Exception:
+                pass
+        log = [m for inst in (self.plant, self.ctrl) if inst is not None for m in inst.messages]
+        for inst in (self.plant, self.ctrl):
+            if inst is not None and inst.alive:
+                try:
+                    inst.slave.terminate()
+                except Exception:
+                    inst.close()
+        return RunInfo(completed, reason, t, message, n_deriv, log)

@@ -1,0 +1,176 @@
+"""The thesis' figure set for one result folder (reads results; never recomputes physics).
+
+tracking.png  q1 against q1_d, q2 against q2_d
+errors.png    tracking errors e1, e2 (linear, and |e| on a log scale)
+sliding.png   s1, s2 with the +-phi boundary layer
+torques.png   tau1, tau2 drawn as steps (the zero-order hold is visible)
+phase.png     phase portrait of each joint's error (e, ev = s - lambda e) with the sliding line
+arm.png       a sketch of the arm at a few instants
+"""
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from pathlib import Path
+from typing import Dict, List
+
+import numpy as np
+
+from orchestrator import results
+from orchestrator.errors import UserError
+
+FIGURES = ("tracking.png", "errors.png", "sliding.png", "torques.png", "phase.png", "arm.png")
+_NEEDED = ("time", "q1", "q2", "q1_d", "q2_d", "e1", "e2", "s1", "s2", "tau1", "tau2", "x_tip", "y_tip")
+
+
+def load_folder(folder: Path):
+    """(columns, summary, scenario dict) of a result folder, with clear errors for anything else."""
+    import tomllib
+
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise UserError(f"{folder} is not a result folder (no such folder)")
+    try:
+        summary = json.loads((folder / results.SUMMARY).read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise UserError(f"{folder} is not a result folder: {results.SUMMARY} is missing") from None
+    except (ValueError, UnicodeDecodeError) as exc:
+        raise UserError(f"{folder / results.SUMMARY} is not valid JSON: {exc}") from None
+    version = summary.get("format_version") if isinstance(summary, dict) else None
+    if version != results.FORMAT_VERSION:
+        raise UserError(f"{folder} was written by another version of scara-cosim (result format "
+                        f"{version!r}; this version reads format {results.FORMAT_VERSION}): re-run it")
+    try:
+        sc = tomllib.loads((folder / results.SCENARIO).read_text(encoding="utf-8"))
+    except (OSError, ValueError) as exc:
+        raise UserError(f"{folder / results.SCENARIO} cannot be read: {exc}") from None
+    try:
+        cols = results.read_result(folder)
+    except (OSError, ValueError) as exc:
+        raise UserError(f"{folder} has no readable result.csv: {exc}") from None
+    missing = [c for c in _NEEDED if c not in cols]
+    if missing:
+        raise UserError(f"{folder}/result.csv lacks the columns {', '.join(missing)}")
+    return cols, summary, sc
+
+
+def _save(fig, path: Path) -> None:
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=".png", dir=path.parent)
+    os.close(fd)
+    try:
+        fig.savefig(tmp, dpi=110)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def plot_folder(folder: Path) -> List[Path]:
+    """Write the figure set into ``folder``; returns the paths written."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    folder = Path(folder)
+    c, summary, sc = load_folder(folder)
+    ctrl = sc.get("controller", {})
+    plant = sc.get("plant", {})
+    phi, lam = ctrl.get("phi", np.nan), ctrl.get("lambda", np.nan)
+    title = f"{summary.get('scenario', folder.name)}: {summary.get('outcome')}  " \
+            f"(Ts = {ctrl.get('Ts')} s, lambda = {lam}, phi = {phi})"
+    t = c["time"]
+    written = []
+
+    def new(rows=2, **kw):
+        fig, axes = plt.subplots(rows, 1, figsize=(8, 2.8 * rows), sharex=kw.pop("sharex", True), **kw)
+        fig.suptitle(title, fontsize=10)
+        return fig, np.atleast_1d(axes)
+
+    def done(fig, name):
+        fig.tight_layout()
+        _save(fig, folder / name)
+        plt.close(fig)
+        written.append(folder / name)
+
+    fig, ax = new()
+    for a, i in zip(ax, (1, 2)):
+        a.plot(t, c[f"q{i}_d"], "k--", lw=1, label=f"q{i}_d (reference)")
+        a.plot(t, c[f"q{i}"], lw=1.2, label=f"q{i} (arm)")
+        a.set_ylabel(f"q{i} [rad]")
+        a.legend(loc="best", fontsize=8)
+        a.grid(alpha=0.3)
+    ax[-1].set_xlabel("time [s]")
+    done(fig, "tracking.png")
+
+    fig, ax = new()
+    for i in (1, 2):
+        ax[0].plot(t, c[f"e{i}"], lw=1, label=f"e{i}")
+        ax[1].semilogy(t, np.maximum(np.abs(c[f"e{i}"]), 1e-16), lw=1, label=f"|e{i}|")
+    ax[0].set_ylabel("e [rad]")
+    ax[1].set_ylabel("|e| [rad]")
+    for a in ax:
+        a.legend(fontsize=8)
+        a.grid(alpha=0.3)
+    ax[-1].set_xlabel("time [s]")
+    done(fig, "errors.png")
+
+    fig, ax = new()
+    for a, i in zip(ax, (1, 2)):
+        a.axhspan(-phi, phi, color="tab:green", alpha=0.15, label="boundary layer |s| <= phi")
+        a.plot(t, c[f"s{i}"], lw=1, label=f"s{i}")
+        a.set_ylabel(f"s{i} [rad/s]")
+        lim = np.nanmax(np.abs(c[f"s{i}"][len(t) // 5:])) if len(t) > 5 else phi
+        a.set_ylim(-max(3 * phi, 1.2 * lim), max(3 * phi, 1.2 * lim))
+        a.legend(fontsize=8, loc="upper right")
+        a.grid(alpha=0.3)
+    ax[-1].set_xlabel("time [s]  (the first 20 % may leave the axes: the reaching phase)")
+    done(fig, "sliding.png")
+
+    fig, ax = new()
+    for a, i in zip(ax, (1, 2)):
+        a.step(t, c[f"tau{i}"], where="post", lw=1)
+        a.set_ylabel(f"tau{i} [N.m]")
+        a.grid(alpha=0.3)
+    ax[-1].set_xlabel("time [s]  (held between samples: zero-order hold)")
+    done(fig, "torques.png")
+
+    fig, ax = plt.subplots(1, 2, figsize=(10, 4.2))
+    fig.suptitle(title, fontsize=10)
+    for a, i in zip(ax, (1, 2)):
+        e, s = c[f"e{i}"], c[f"s{i}"]
+        ev = s - lam * e
+        a.plot(e, ev, lw=0.8)
+        a.plot(e[:1], ev[:1], "go", label="start")
+        a.plot(e[-1:], ev[-1:], "rs", label="end")
+        lim = np.nanmax(np.abs(e)) if np.isfinite(e).any() else 1.0
+        xs = np.linspace(-lim, lim, 3)
+        a.plot(xs, -lam * xs, "k--", lw=1, label="sliding line s = 0")
+        a.fill_between(xs, -lam * xs - phi, -lam * xs + phi, color="tab:green", alpha=0.15,
+                       label="|s| <= phi")
+        a.set_xlabel(f"e{i} [rad]")
+        a.set_ylabel(f"ev{i} = s{i} - lambda e{i} [rad/s]")
+        a.legend(fontsize=8)
+        a.grid(alpha=0.3)
+    done(fig, "phase.png")
+
+    fig, a = plt.subplots(figsize=(6, 6))
+    fig.suptitle(title, fontsize=10)
+    L1 = plant.get("L1", 1.0)
+    n = len(t)
+    picks = sorted(set(int(x) for x in np.linspace(0, n - 1, 6)))
+    for j, idx in enumerate(picks):
+        elbow = (L1 * np.sin(c["q1"][idx]), -L1 * np.cos(c["q1"][idx]))
+        tip = (c["x_tip"][idx], c["y_tip"][idx])
+        shade = 0.25 + 0.75 * j / max(1, len(picks) - 1)
+        a.plot([0, elbow[0], tip[0]], [0, elbow[1], tip[1]], "o-", color=(0.1, 0.3, 0.8, shade),
+               label=f"t = {t[idx]:.2f} s")
+    a.plot(c["x_tip"], c["y_tip"], "-", color="0.6", lw=0.6, label="tip path")
+    a.plot([0], [0], "ks", ms=8)
+    a.set_aspect("equal")
+    a.set_xlabel("x [m]")
+    a.set_ylabel("y [m]")
+    a.legend(fontsize=7, loc="best")
+    a.grid(alpha=0.3)
+    done(fig, "arm.png")
+    return written

@@ -1,0 +1,120 @@
+"""One co-simulation end to end: scenario -> master -> result folder (used by run, reproduce, sweep)."""
+from __future__ import annotations
+
+import os
+import platform
+import time
+from importlib import metadata
+from pathlib import Path
+from typing import Any, Dict, Optional
+
+from orchestrator import classify, results
+from orchestrator.errors import UserError
+from orchestrator.master import Master, RunInfo
+from orchestrator.scenario import Scenario
+
+
+def versions() -> Dict[str, str]:
+    """Versions of Python and of the packages a result depends on."""
+    out = {"python": platform.python_version()}
+    for pkg in ("scara-cosim", "fmpy", "pythonfmu", "numpy"):
+        try:
+            out[pkg] = metadata.version(pkg)
+        except metadata.PackageNotFoundError:
+            out[pkg] = "unknown"
+    return out
+
+
+def prepare_folder(folder: Path) -> Path:
+    """Create ``folder`` (and parents) and check that it is writable; UserError otherwise."""
+    folder = Path(folder)
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise UserError(f"cannot create the output folder {folder}: {exc.strerror}") from None
+    if not folder.is_dir() or not os.access(folder, os.W_OK | os.X_OK):
+        raise UserError(f"the output folder {folder} is not a writable folder")
+    return folder
+
+
+def simulate(sc: Scenario, folder: Optional[Path], master: Master,
+             progress_bar: bool = False) -> Dict[str, Any]:
+    """Co-simulate ``sc`` with ``master``; write the result folder (unless None); return the summary."""
+    if folder is not None:
+        folder = prepare_folder(folder)
+        results.write_text_atomically(folder / results.SCENARIO, sc.to_toml())
+        results.write_json(folder / results.UNITS, results.units())
+        for stale in (results.SUMMARY, results.RESULT, results.PARTIAL):
+            (folder / stale).unlink(missing_ok=True)
+    stop = sc.experiment["stop_time"]
+    sink = results.ResultSink(folder, stop)
+    bar = _progress(stop, sc.name) if progress_bar else None
+    t0 = time.perf_counter()
+    info: Optional[RunInfo] = None
+    try:
+        info = master.run(sc, sink, (lambda t: bar.update(t - bar.n)) if bar else None)
+    except KeyboardInterrupt:
+        wall = time.perf_counter() - t0
+        csv = sink.finish(complete=False)
+        summary = _summary(sc, master, sink, None, wall, interrupted=True)
+        if folder is not None:
+            results.write_json(folder / results.SUMMARY, summary)
+        raise
+    finally:
+        if bar is not None:
+            bar.close()
+    wall = time.perf_counter() - t0
+    ended_ok = info.completed or (info.stop_reason == "stopped" and sink.t_diverged is not None)
+    csv = sink.finish(complete=ended_ok)
+    if not info.completed:
+        sink.tail_of_early_stop(csv)
+    summary = _summary(sc, master, sink, info, wall)
+    if folder is not None:
+        results.write_json(folder / results.SUMMARY, summary)
+    return summary
+
+
+def _progress(stop: float, name: str):
+    from tqdm import tqdm
+    return tqdm(total=stop, unit="s", desc=name, delay=1.0, leave=False,
+                bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.2f}/{total:.2f} s simulated [{elapsed}<{remaining}]")
+
+
+def _summary(sc: Scenario, master: Master, sink: results.ResultSink, info: Optional[RunInfo],
+             wall: float, interrupted: bool = False) -> Dict[str, Any]:
+    st = sink.stats
+    diverged = sink.t_diverged is not None
+    if interrupted:
+        outcome, complete, reason, t_end, message = None, False, "interrupted", sink.t_last, "interrupted by the user"
+    elif info.stop_reason == "fmu_error":
+        outcome, complete, reason, t_end, message = None, False, "fmu_error", info.t_end, info.message
+    else:
+        outcome = classify.classify(st, sc.controller["phi"], diverged)
+        complete, reason, t_end, message = True, "diverged" if diverged else "completed", info.t_end, ""
+    simulated = t_end if t_end else 0.0
+    return {
+        "format_version": results.FORMAT_VERSION,
+        "scenario": sc.name,
+        "outcome": outcome,
+        "complete": complete,
+        "stop_reason": reason,
+        "message": message,
+        "stop_time": sc.experiment["stop_time"],
+        "t_end": t_end,
+        "t_diverged": sink.t_diverged,
+        "max_abs_e_tail": st.max_e,
+        "max_abs_s_tail": st.max_s,
+        "max_abs_tau": sink.max_tau,
+        "sign_changes_tail": dict(st.sign_changes),
+        "rows": sink.rows,
+        "wall_time_s": wall,
+        "real_time_factor": simulated / wall if wall > 0 else None,
+        "plant_derivative_evaluations": info.n_deriv if info else None,
+        "algorithm": sc.master["algorithm"],
+        "computation_delay": sc.controller["computation_delay"],
+        "plant_integrator": sc.plant["integrator"],
+        "thresholds": classify.thresholds(),
+        "fmu_guids": master.guids,
+        "versions": versions(),
+        "fmu_log": (info.log[-20:] if info else []),
+    }

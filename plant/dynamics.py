@@ -80,9 +80,14 @@ def bias(k: Coefficients, q1: float, q2: float, qd1: float, qd2: float) -> Pair:
 
 
 def coriolis_matrix(k: Coefficients, q2: float, qd1: float, qd2: float) -> Tuple[Pair, Pair]:
-    """C(q, qd) as ((C11, C12), (C21, C22)) [kg.m^2/s]; C qd is the velocity part of bias()."""
+    """C(q, qd) as ((C11, C12), (C21, C22)) [kg.m^2/s]; C qd is the velocity part of bias().
+
+    The Christoffel-symbol factorisation C = ((-h qd2, -h (qd1 + qd2)), (h qd1, 0)): the one
+    for which J_dot - 2C is skew-symmetric.  SPEC's printed ((-2 h qd2, -h qd2), (h qd1, 0))
+    gives the same C qd but J_dot - 2C then has the diagonal entry 2 h qd2.
+    """
     h = k.b * math.sin(q2)
-    return (-2.0 * h * qd2, -h * qd2), (h * qd1, 0.0)
+    return (-h * qd2, -h * (qd1 + qd2)), (h * qd1, 0.0)
 
 
 def forward(k: Coefficients, q1: float, q2: float, qd1: float, qd2: float,

@@ -38,6 +38,7 @@ class DsmcController(Fmi2Slave):
     description = variables.DESCRIPTION
     default_experiment = DefaultExperiment(start_time=0.0, stop_time=20.0,
                                            step_size=variables.ROWS["Ts"].start)
+    set_real = fmi_shell.set_real
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
@@ -50,6 +51,9 @@ class DsmcController(Fmi2Slave):
         self._cache = (None, None)
         self._sets_on_arrival = 0   # input_sets when the current time was reached
         fmi_shell.register(self, variables.TABLE, "controller", self.state, self._output)
+        fmi_shell.index_variables(self)
+        self._field = {vr: dsmc.Sample._fields.index(v.name) for vr, v in self.vars.items()
+                       if v.name in variables.OUTPUTS}
 
     def _blank(self, t: float) -> dsmc.Sample:
         p = self.state.params
@@ -87,13 +91,24 @@ class DsmcController(Fmi2Slave):
             self._cache = (key, self.law.compute(*key))
         return self._cache[1]
 
-    def _output(self, name: str) -> float:
+    def _visible(self) -> dsmc.Sample:
+        """The sample the outputs show now."""
         if self.law is None:           # before initialisation: blank sample at the start time
-            return getattr(self._blank(self.t), name)
+            return self._blank(self.t)
         if (not self.state.params["computation_delay"] and self._at_instant()
                 and self.state.input_sets != self._sets_on_arrival):
-            return getattr(self._current(), name)
-        return getattr(self.held, name)
+            return self._current()
+        return self.held
+
+    def _output(self, name: str) -> float:
+        return getattr(self._visible(), name)
+
+    def get_real(self, vrs):
+        field = self._field
+        if all(vr in field for vr in vrs):        # outputs only: one sample for all of them
+            sample = self._visible()
+            return [sample[field[vr]] for vr in vrs]
+        return fmi_shell.get_real(self, vrs)
 
     # -- stepping ----------------------------------------------------------
     def do_step(self, current_time, step_size):

@@ -126,6 +126,22 @@ class _Slave:
             pass
 
 
+def _checked(slave, name: str) -> Callable:
+    """fmpy's raw ctypes function ``name`` (no per-call logging wrapper), raising on a status above warning."""
+    from fmpy.fmi1 import FMICallException
+
+    raw = getattr(slave, "_functions", {}).get(name)
+    if raw is None:                      # another fmpy layout: its own checked wrapper
+        return getattr(slave, name)
+
+    def call(*args):
+        status = raw(*args)
+        if status > 1:
+            raise FMICallException(function=name, status=status)
+        return status
+    return call
+
+
 def _array(n: int):
     return (ctypes.c_double * n)()
 
@@ -221,9 +237,8 @@ class Master:
                 inst.slave.enterInitializationMode()
                 inst.slave.exitInitializationMode()
             phase = "stepping"
-            get_p, set_p = plant.slave.fmi2GetReal, plant.slave.fmi2SetReal
-            get_c, set_c = ctrl.slave.fmi2GetReal, ctrl.slave.fmi2SetReal
-            step_p, step_c = plant.slave.fmi2DoStep, ctrl.slave.fmi2DoStep
+            get_p, set_p, step_p = (_checked(plant.slave, f) for f in ("fmi2GetReal", "fmi2SetReal", "fmi2DoStep"))
+            get_c, set_c, step_c = (_checked(ctrl.slave, f) for f in ("fmi2GetReal", "fmi2SetReal", "fmi2DoStep"))
             cp, cc = plant.slave.component, ctrl.slave.component
             y, u, y_c, u_p = self.y, self.u, self.y_ctrl, self.u_plant
             vpo, vpi, vci, vco = self.vr_plant_out, self.vr_plant_in, self.vr_ctrl_in, self.vr_ctrl_out

@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 from typing import Any, Callable, Dict, Iterable
 
-from pythonfmu import Boolean, Fmi2Causality, Fmi2Initial, Fmi2Variability, Integer, Real
+from pythonfmu import Boolean, Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability, Integer, Real
 
 from plant import spec
 
@@ -78,6 +78,38 @@ def _input_setter(state: State, section: str, var: spec.Variable) -> Callable[[f
 
 def _output_getter(output: Callable[[str], Any], name: str) -> Callable[[], Any]:
     return lambda: output(name)
+
+
+# Fast fmi2GetReal/fmi2SetReal through tables by value reference.  pythonfmu's own
+# get_real/set_real look up and type-check every variable on every call; these keep
+# its behaviour (a wrong type or reference still raises) at a fraction of the cost.
+# An FMU class uses them as ``get_real = fmi_shell.get_real`` (pythonfmu's binary
+# finds the class only as ``class Name(Fmi2Slave):``, so no mixin base class) and
+# calls ``index_variables(self)`` after registering its variables.
+
+def index_variables(slave: Any) -> None:
+    """Build the value-reference tables used by get_real/set_real."""
+    slave._real_get = {vr: v.getter for vr, v in slave.vars.items() if isinstance(v, Real)}
+    slave._real_set = {vr: v.setter for vr, v in slave.vars.items()
+                       if isinstance(v, Real) and v.setter is not None}
+
+
+def get_real(slave: Any, vrs):
+    """fmi2GetReal: the Real values at the value references ``vrs``."""
+    g = slave._real_get
+    try:
+        return [g[vr]() for vr in vrs]
+    except KeyError:
+        return Fmi2Slave.get_real(slave, vrs)    # raises pythonfmu's own error
+
+
+def set_real(slave: Any, vrs, values) -> None:
+    """fmi2SetReal: set the Real variables at ``vrs`` (inputs are checked to be finite)."""
+    s = slave._real_set
+    if not all(vr in s for vr in vrs):
+        return Fmi2Slave.set_real(slave, vrs, values)
+    for vr, value in zip(vrs, values):
+        s[vr](value)
 
 
 def check_parameters(section: str, state: State, validate: Callable) -> list:

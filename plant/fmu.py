@@ -21,6 +21,8 @@ class ScaraPlant(Fmi2Slave):
     author = "scara-cosim"
     description = variables.DESCRIPTION
     default_experiment = DefaultExperiment(start_time=0.0, stop_time=20.0, step_size=0.01)
+    get_real = fmi_shell.get_real
+    set_real = fmi_shell.set_real
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
@@ -31,6 +33,7 @@ class ScaraPlant(Fmi2Slave):
         self.k = variables.coefficients(self.state.params)
         self._update_outputs(self._initial_state(), (0.0, 0.0), 0)
         fmi_shell.register(self, variables.TABLE, "plant", self.state, self.out.__getitem__)
+        fmi_shell.index_variables(self)
 
     def _initial_state(self):
         p = self.state.params

@@ -37,8 +37,8 @@ TABLE: Tuple[Variable, ...] = (
     Variable("integrator", PARAMETER, INTEGER, ADAPTIVE, "", "{0, 1}",
              "0: adaptive Dormand-Prince 5(4) with friction events; "
              "1: one forward-Euler step per communication step (the thesis' difference model)"),
-    Variable("rtol", PARAMETER, REAL, 1e-9, "", "(0, 1)", "Relative tolerance of the adaptive integrator"),
-    Variable("atol", PARAMETER, REAL, 1e-10, "", "(0, inf)", "Absolute tolerance of the adaptive integrator"),
+    Variable("rtol", PARAMETER, REAL, 1e-11, "", "(0, 1)", "Relative tolerance of the adaptive integrator"),
+    Variable("atol", PARAMETER, REAL, 1e-12, "", "(0, inf)", "Absolute tolerance of the adaptive integrator"),
     Variable("tau1", INPUT, REAL, 0.0, "N.m", "", "Actuator torque at joint 1 (held over each step)"),
     Variable("tau2", INPUT, REAL, 0.0, "N.m", "", "Actuator torque at joint 2 (held over each step)"),
     Variable("tau_dist1", INPUT, REAL, 0.0, "N.m", "", "Disturbance torque at joint 1 (held over each step)"),

@@ -19,6 +19,7 @@ COMMANDS = {
     "build": "orchestrator.cmd_build",
     "run": "orchestrator.cmd_run",
     "plot": "orchestrator.cmd_plot",
+    "sweep": "orchestrator.cmd_sweep",
 }
 
 DESCRIPTION = """\

@@ -11,6 +11,7 @@ from __future__ import annotations
 import json
 import os
 import tempfile
+from collections import deque
 from pathlib import Path
 from typing import Any, Dict, Optional
 
@@ -27,6 +28,10 @@ SUMMARY = "summary.json"
 UNITS = "units.json"
 SCENARIO = "scenario.toml"
 FORMAT_VERSION = 1
+HISTORY_ROWS = 1 << 17      # rows kept in memory for the tail of a run that stops early
+
+_UMASK = os.umask(0)
+os.umask(_UMASK)
 
 _IDX = {name: i for i, name in enumerate(COLUMNS)}
 
@@ -44,6 +49,7 @@ def write_text_atomically(path: Path, text: str) -> None:
     path = Path(path)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".part", dir=path.parent)
     try:
+        os.fchmod(fd, 0o666 & ~_UMASK)
         with os.fdopen(fd, "w", encoding="utf-8") as fh:
             fh.write(text)
             fh.flush()
@@ -89,6 +95,8 @@ class ResultSink:
         self.t_diverged: Optional[float] = None
         self.t_last = 0.0
         self._views = None
+        self._history: "deque[np.ndarray]" = deque()   # the last rows, for an early stop's tail
+        self._history_rows = 0
         self._fh = None
         self.part: Optional[Path] = None
         if self.folder is not None:
@@ -124,6 +132,10 @@ class ResultSink:
         self.max_tau = max(self.max_tau, float(np.nanmax(taus)) if np.isfinite(taus).any() else np.inf)
         if self._fh is not None:
             np.savetxt(self._fh, block, fmt="%.17g", delimiter=",")
+        self._history.append(block.copy())
+        self._history_rows += len(block)
+        while self._history_rows - len(self._history[0]) >= HISTORY_ROWS:
+            self._history_rows -= len(self._history.popleft())
         self.rows += self.i
         self.i = 0
 
@@ -150,12 +162,15 @@ class ResultSink:
         if self.part is not None:
             self.part.unlink(missing_ok=True)
 
-    def tail_of_early_stop(self, csv: Optional[Path]) -> None:
-        """After an early stop, recompute the tail statistics over the last 20 % of what ran."""
+    def tail_of_early_stop(self) -> None:
+        """After an early stop, the tail statistics over the last 20 % of what ran.
+
+        Computed from the last HISTORY_ROWS rows kept in memory (all of them when
+        the run was shorter than that)."""
         t_end = self.t_last
         stats = classify.TailStats(t_tail=(1 - classify.TAIL) * t_end, t_mid=(1 - classify.TAIL / 2) * t_end)
-        if csv is not None and csv.is_file():
-            data = np.loadtxt(csv, delimiter=",", skiprows=1, ndmin=2)
+        if self._history:
+            data = np.concatenate(list(self._history))
             stats.update(data[:, 0], (data[:, _IDX["e1"]], data[:, _IDX["e2"]]),
                          (data[:, _IDX["s1"]], data[:, _IDX["s2"]]))
         self.stats = stats

@@ -67,7 +67,7 @@ def simulate(sc: Scenario, folder: Optional[Path], master: Master,
     ended_ok = info.completed or (info.stop_reason == "stopped" and sink.t_diverged is not None)
     csv = sink.finish(complete=ended_ok)
     if not info.completed:
-        sink.tail_of_early_stop(csv)
+        sink.tail_of_early_stop()
     summary = _summary(sc, master, sink, info, wall)
     if folder is not None:
         results.write_json(folder / results.SUMMARY, summary)

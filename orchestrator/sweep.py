@@ -1,0 +1,417 @@
+"""Parameter sweeps: a grid of co-simulations, on all local cores or on a Dask cluster.
+
+Every cell is one co-simulation classified exactly as ``run`` classifies it.
+Cells are appended to ``sweep.csv`` as they finish (one whole line each, flushed),
+so an interruption keeps every finished cell and ``--resume`` runs only the
+rest.  ``sweep.json`` records the grid and the base scenario; a resume with a
+different grid is refused.  When all cells are done, sweep.csv is rewritten in
+cell order (atomically).
+
+Local pool: each worker process opens the FMUs once and resets the instances
+between cells.  At most one cell per worker is in flight, so when a worker dies
+the cells it may have been running are known: each is retried once, alone in a
+fresh worker; a cell that kills its worker again is marked ``failed`` and the
+sweep goes on.
+
+Dask (``scheduler`` address): the two FMU files travel to the workers with the
+tasks (scattered once, as bytes) and are extracted there into the cache, so a
+worker needs the scara-cosim package installed but no built FMUs.
+"""
+from __future__ import annotations
+
+import copy
+import csv
+import io
+import json
+import math
+import os
+import time
+from collections import deque
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable, Dict, Iterable, List, Optional, Sequence, Tuple
+
+import numpy as np
+
+from orchestrator import scenario
+from orchestrator.errors import UserError
+
+SWEEP_CSV = "sweep.csv"
+SWEEP_META = "sweep.json"
+FORMAT_VERSION = 1
+RESULT_FIELDS = ("outcome", "max_abs_e_tail", "max_abs_s_tail", "t_diverged", "wall_time_s",
+                 "stop_time", "status", "attempts", "error")
+KILL_HOOK = "SCARA_COSIM_TEST_KILL_CELL"   # tests: "ID:MARKERFILE" makes the worker die once on cell ID
+
+
+@dataclass(frozen=True)
+class Axis:
+    """One swept parameter: ``section.key`` over ``values``."""
+
+    section: str
+    key: str
+    values: Tuple[float, ...]
+    log: bool = False
+
+    @property
+    def name(self) -> str:
+        return f"{self.section}.{self.key}"
+
+    def as_dict(self) -> Dict[str, Any]:
+        return {"name": self.name, "values": list(self.values), "log": self.log}
+
+
+def parse_grid(text: str, log_names: Iterable[str] = ()) -> Axis:
+    """``controller.Ts=0.005:0.2:40`` -> Axis (start:stop:count, both ends included)."""
+    if "=" not in text or "." not in text.split("=", 1)[0]:
+        raise UserError(f"--grid {text!r} must look like SECTION.KEY=START:STOP:COUNT, "
+                        f"e.g. controller.Ts=0.005:0.2:40")
+    lhs, rhs = text.split("=", 1)
+    section, key = (x.strip() for x in lhs.split(".", 1))
+    if section not in ("plant", "controller"):
+        raise UserError(f"--grid {text!r}: only plant and controller parameters can be swept, not [{section}]")
+    allowed = [v.name for v in scenario.FMU_TABLES[section].TABLE if v.causality == "parameter"]
+    if key not in allowed:
+        raise UserError(f"--grid {text!r}: unknown key {section}.{key}"
+                        f"{scenario._did_you_mean(key, allowed)}; allowed: {', '.join(allowed)}")
+    row = scenario.FMU_TABLES[section].ROWS[key]
+    if row.type != "Real":
+        raise UserError(f"--grid {text!r}: {section}.{key} is {row.type}; only Real parameters can be swept")
+    parts = rhs.split(":")
+    try:
+        start, stop, count = float(parts[0]), float(parts[1]), int(parts[2])
+        if len(parts) != 3:
+            raise ValueError
+    except (ValueError, IndexError):
+        raise UserError(f"--grid {text!r}: the range must be START:STOP:COUNT with numbers and an "
+                        f"integer COUNT, e.g. 0.005:0.2:40") from None
+    if not (math.isfinite(start) and math.isfinite(stop)) or count < 1:
+        raise UserError(f"--grid {text!r}: START and STOP must be finite and COUNT >= 1")
+    log = f"{section}.{key}" in set(log_names)
+    if log and (start <= 0 or stop <= 0):
+        raise UserError(f"--log {section}.{key}: a log grid needs START and STOP > 0 (got {start}, {stop})")
+    values = np.geomspace(start, stop, count) if log else np.linspace(start, stop, count)
+    for v in (values[0], values[-1]):
+        msg = scenario.spec.problem(section, row, float(v))
+        if msg:
+            raise UserError(f"--grid {text!r}: {msg}")
+    return Axis(section, key, tuple(float(v) for v in values), log)
+
+
+def make_cells(axes: Sequence[Axis]) -> List[Dict[str, Any]]:
+    """Cartesian product of the axes: [{"id": i, "values": {"controller.Ts": ..., ...}}, ...]."""
+    cells = []
+    grids = np.meshgrid(*[np.array(a.values) for a in axes], indexing="ij")
+    flat = [g.ravel() for g in grids]
+    for i in range(flat[0].size):
+        cells.append({"id": i, "values": {a.name: float(f[i]) for a, f in zip(axes, flat)}})
+    return cells
+
+
+def cell_data(base: Dict[str, Dict[str, Any]], values: Dict[str, float]) -> Dict[str, Dict[str, Any]]:
+    """The scenario sections of one cell: the base with the cell's values; stop_time rounded up to whole samples."""
+    data = copy.deepcopy(base)
+    for name, v in values.items():
+        section, key = name.split(".", 1)
+        data[section][key] = v
+    Ts = data["controller"]["Ts"]
+    n = max(1, math.ceil(data["experiment"]["stop_time"] / Ts - 1e-9))
+    data["experiment"]["stop_time"] = n * Ts
+    return data
+
+
+# -- running one cell (in a worker) -------------------------------------------
+_WORKER: Dict[str, Any] = {}
+
+
+def _init_worker(plant_fmu: str, ctrl_fmu: str, reuse: bool) -> None:
+    _WORKER.update(plant=plant_fmu, ctrl=ctrl_fmu, reuse=reuse, master=None)
+
+
+def _master():
+    from orchestrator.master import Master
+    if _WORKER.get("master") is None or not _WORKER.get("reuse", True):
+        if _WORKER.get("master") is not None:
+            _WORKER["master"].close()
+        _WORKER["master"] = Master(Path(_WORKER["plant"]), Path(_WORKER["ctrl"]), echo=lambda line: None)
+    return _WORKER["master"]
+
+
+def _test_kill_hook(cell_id: int) -> None:
+    hook = os.environ.get(KILL_HOOK)
+    if hook:
+        target, marker = hook.split(":", 1)
+        if int(target) == cell_id and not os.path.exists(marker):
+            Path(marker).write_text("killed once\n")
+            os._exit(17)
+
+
+def run_cell(base: Dict[str, Dict[str, Any]], cell: Dict[str, Any]) -> Dict[str, Any]:
+    """Co-simulate one cell in this process; the row for sweep.csv (never raises for a bad cell)."""
+    from orchestrator import runner
+    _test_kill_hook(cell["id"])
+    row: Dict[str, Any] = {"id": cell["id"], **cell["values"]}
+    t0 = time.perf_counter()
+    try:
+        sc = scenario.resolve(cell_data(base, cell["values"]))
+        summary = runner.simulate(sc, None, _master())
+        if summary["stop_reason"] == "fmu_error":
+            row.update(outcome="", status="failed", error=summary["message"][:300])
+        else:
+            row.update(outcome=summary["outcome"], status="done", error="")
+        row.update(max_abs_e_tail=summary["max_abs_e_tail"], max_abs_s_tail=summary["max_abs_s_tail"],
+                   t_diverged=summary["t_diverged"], stop_time=sc.experiment["stop_time"])
+    except UserError as exc:
+        row.update(outcome="", status="failed", error=str(exc)[:300])
+    row["wall_time_s"] = time.perf_counter() - t0
+    return row
+
+
+def _run_cell_dask(base, cell, fmus) -> Dict[str, Any]:
+    """Dask task: materialise the FMUs sent as bytes (once per worker process), then run the cell."""
+    from orchestrator.fmu_files import cache_dir
+    import hashlib
+    import threading
+
+    paths = []
+    for name, blob in (("ScaraPlant", fmus[0]), ("DsmcController", fmus[1])):
+        digest = hashlib.sha256(blob).hexdigest()[:20]
+        path = cache_dir() / "sent" / f"{name}-{digest}.fmu"
+        if not path.is_file():
+            path.parent.mkdir(parents=True, exist_ok=True)
+            tmp = path.with_suffix(f".{os.getpid()}.part")
+            tmp.write_bytes(blob)
+            os.replace(tmp, path)
+        paths.append(str(path))
+    lock = _WORKER.setdefault("lock", threading.Lock())
+    with lock:
+        if (_WORKER.get("plant"), _WORKER.get("ctrl")) != tuple(paths):
+            if _WORKER.get("master") is not None:
+                _WORKER["master"].close()
+            _init_worker(paths[0], paths[1], True)
+        return run_cell(base, cell)
+
+
+# -- the sweep ----------------------------------------------------------------
+class Sweep:
+    """A sweep's folder: meta, the rows done so far, appending new ones."""
+
+    def __init__(self, folder: Path, axes: Sequence[Axis], base: Dict[str, Dict[str, Any]], setup: str,
+                 resume: bool):
+        self.folder = Path(folder)
+        self.axes = list(axes)
+        self.base = base
+        self.setup = setup
+        self.columns = ["id"] + [a.name for a in self.axes] + list(RESULT_FIELDS)
+        self.meta = {"format_version": FORMAT_VERSION, "grid": [a.as_dict() for a in self.axes],
+                     "setup": setup, "scenario": base}
+        self.done: Dict[int, Dict[str, Any]] = {}
+        self._open(resume)
+
+    def _open(self, resume: bool) -> None:
+        from orchestrator import results, runner
+        runner.prepare_folder(self.folder)
+        meta_path, csv_path = self.folder / SWEEP_META, self.folder / SWEEP_CSV
+        if csv_path.exists() or meta_path.exists():
+            if not resume:
+                raise UserError(f"{self.folder} already holds a sweep: add --resume to complete it, "
+                                f"or choose another --out")
+            try:
+                old = json.loads(meta_path.read_text())
+            except (OSError, ValueError):
+                raise UserError(f"{meta_path} is missing or unreadable: cannot resume this sweep") from None
+            if json.dumps(old, sort_keys=True) != json.dumps(_jsonable(self.meta), sort_keys=True):
+                raise UserError(f"--resume: {self.folder} holds a sweep with another grid, setup or "
+                                f"scenario; run the same command as before, or choose another --out")
+            self.done = read_rows(csv_path)
+            self._rewrite()          # drop a torn last line, keep one row per cell
+        else:
+            results.write_json(meta_path, self.meta)
+            results.write_text_atomically(csv_path, ",".join(self.columns) + "\n")
+        self._fh = open(csv_path, "a", encoding="utf-8", newline="")
+
+    def _rewrite(self) -> None:
+        from orchestrator import results
+        buf = io.StringIO()
+        w = csv.DictWriter(buf, fieldnames=self.columns, extrasaction="ignore", lineterminator="\n")
+        w.writeheader()
+        for i in sorted(self.done):
+            w.writerow(_csv_row(self.done[i]))
+        results.write_text_atomically(self.folder / SWEEP_CSV, buf.getvalue())
+
+    def add(self, row: Dict[str, Any]) -> None:
+        """Append one finished cell (one whole line, flushed to disk)."""
+        self.done[row["id"]] = row
+        buf = io.StringIO()
+        csv.DictWriter(buf, fieldnames=self.columns, extrasaction="ignore", lineterminator="\n").writerow(_csv_row(row))
+        self._fh.write(buf.getvalue())
+        self._fh.flush()
+        os.fsync(self._fh.fileno())
+
+    def close(self, complete: bool) -> None:
+        self._fh.close()
+        if complete:
+            self._rewrite()
+
+
+def _csv_row(row: Dict[str, Any]) -> Dict[str, Any]:
+    return {k: ("" if v is None else repr(v) if isinstance(v, float) else v) for k, v in row.items()}
+
+
+def _jsonable(x: Any) -> Any:
+    return json.loads(json.dumps(x))
+
+
+def read_rows(path: Path) -> Dict[int, Dict[str, Any]]:
+    """Rows of a sweep.csv by cell id (a torn last line is ignored; numbers parsed)."""
+    rows: Dict[int, Dict[str, Any]] = {}
+    if not Path(path).is_file():
+        return rows
+    with open(path, encoding="utf-8", newline="") as fh:
+        reader = csv.DictReader(fh)
+        for raw in reader:
+            if None in raw or any(v is None for v in raw.values()):
+                continue                      # torn line
+            try:
+                row = {"id": int(raw["id"])}
+            except (TypeError, ValueError):
+                continue
+            if raw.get("status") not in ("done", "failed"):
+                continue
+            for k, v in raw.items():
+                if k == "id":
+                    continue
+                row[k] = _parse(v)
+            rows[row["id"]] = row
+    return rows
+
+
+def _parse(v: str) -> Any:
+    if v == "":
+        return None
+    try:
+        return int(v)
+    except ValueError:
+        pass
+    try:
+        return float(v)
+    except ValueError:
+        return v
+
+
+def run_local(base, cells: List[Dict[str, Any]], fmus: Tuple[str, str], workers: int,
+              on_row: Callable[[Dict[str, Any]], None], reuse: bool = True) -> None:
+    """Run ``cells`` on a local process pool; ``on_row`` gets each finished row."""
+    queue = deque(cells)
+    attempts: Dict[int, int] = {}
+    suspects: deque = deque()
+    while queue or suspects:
+        if suspects:
+            cell = suspects.popleft()
+            _run_isolated(base, cell, fmus, reuse, attempts, on_row)
+            continue
+        pool = ProcessPoolExecutor(max_workers=workers, initializer=_init_worker,
+                                   initargs=(fmus[0], fmus[1], reuse))
+        inflight: Dict[Any, Dict[str, Any]] = {}
+        try:
+            while queue or inflight:
+                while queue and len(inflight) < workers:
+                    cell = queue[0]
+                    inflight[pool.submit(run_cell, base, cell)] = cell   # raises if the pool broke
+                    queue.popleft()
+                finished, _ = wait(list(inflight), return_when=FIRST_COMPLETED)
+                for fut in finished:
+                    cell = inflight.pop(fut)
+                    try:
+                        row = fut.result()
+                    except BrokenProcessPool:
+                        attempts[cell["id"]] = attempts.get(cell["id"], 0) + 1
+                        suspects.append(cell)
+                        continue
+                    row["attempts"] = attempts.get(cell["id"], 0) + 1
+                    on_row(row)
+        except BrokenProcessPool:
+            for cell in inflight.values():
+                attempts[cell["id"]] = attempts.get(cell["id"], 0) + 1
+                suspects.append(cell)
+        finally:
+            pool.shutdown(wait=False, cancel_futures=True)
+        # any cell left in flight when the pool broke is a suspect; the queue continues after them
+
+
+def _run_isolated(base, cell, fmus, reuse, attempts, on_row) -> None:
+    """Retry one cell alone in a fresh worker: its own death then marks it failed."""
+    pool = ProcessPoolExecutor(max_workers=1, initializer=_init_worker, initargs=(fmus[0], fmus[1], reuse))
+    try:
+        row = pool.submit(run_cell, base, cell).result()
+        row["attempts"] = attempts.get(cell["id"], 0) + 1
+    except BrokenProcessPool:
+        row = {"id": cell["id"], **cell["values"], "outcome": "", "status": "failed",
+               "attempts": attempts.get(cell["id"], 0) + 1,
+               "error": "the worker process died running this cell, twice"}
+    finally:
+        pool.shutdown(wait=True)
+    on_row(row)
+
+
+def run_dask(base, cells: List[Dict[str, Any]], fmus: Tuple[str, str], address: str,
+             on_row: Callable[[Dict[str, Any]], None]) -> None:
+    """Run ``cells`` on the Dask cluster at ``address``; the FMUs travel as bytes."""
+    try:
+        from distributed import Client, as_completed
+    except ImportError:
+        raise UserError("--scheduler needs Dask distributed: pip install 'scara-cosim[dask]'") from None
+    try:
+        client = Client(address, timeout=20)
+    except (OSError, TimeoutError, ValueError) as exc:
+        raise UserError(f"--scheduler {address}: cannot connect to a Dask scheduler there ({exc})") from None
+    try:
+        blobs = (Path(fmus[0]).read_bytes(), Path(fmus[1]).read_bytes())
+        sent = client.scatter(blobs, broadcast=True, hash=True)
+        futures = {client.submit(_run_cell_dask, base, cell, sent, pure=False, retries=1): cell for cell in cells}
+        for fut in as_completed(list(futures)):
+            cell = futures[fut]
+            try:
+                row = fut.result()
+                row.setdefault("attempts", 1)
+            except Exception as exc:       # KilledWorker and friends: the cell, not the sweep, fails
+                row = {"id": cell["id"], **cell["values"], "outcome": "", "status": "failed", "attempts": 2,
+                       "error": f"{type(exc).__name__}: {exc}"[:300]}
+            on_row(row)
+    finally:
+        client.close()
+
+
+def sweep(folder: Path, axes: Sequence[Axis], base_sc: scenario.Scenario, setup: str,
+          fmus: Tuple[str, str], workers: int = 0, scheduler: Optional[str] = None,
+          resume: bool = False, progress: bool = True, reuse: bool = True) -> Sweep:
+    """Run (or complete) a sweep into ``folder``; returns the Sweep with every finished row."""
+    base = _jsonable(base_sc.as_dict())
+    sw = Sweep(folder, axes, base, setup, resume)
+    cells = [c for c in make_cells(axes) if c["id"] not in sw.done]
+    total = len(cells) + len(sw.done)
+    bar = None
+    if progress:
+        from tqdm import tqdm
+        bar = tqdm(total=total, initial=len(sw.done), unit="cell", desc="sweep", smoothing=0.1)
+
+    def on_row(row):
+        sw.add(row)
+        if bar is not None:
+            bar.update(1)
+
+    complete = False
+    try:
+        if cells:
+            if scheduler:
+                run_dask(base, cells, fmus, scheduler, on_row)
+            else:
+                run_local(base, cells, fmus, workers or (os.cpu_count() or 1), on_row, reuse)
+        complete = len(sw.done) == total
+    finally:
+        if bar is not None:
+            bar.close()
+        sw.close(complete)
+    return sw

@@ -78,11 +78,11 @@ class _Slave:
         cb.logger = fmi2CallbackLoggerTYPE(self._log)
         cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
         cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-        try:
-            from fmpy.logging import addLoggerProxy
-            addLoggerProxy(ctypes.byref(cb))
-        except Exception:  # pragma: no cover - fmpy without its proxy: messages unformatted
-            pass
+        # No fmpy.logging.addLoggerProxy here: that proxy keeps ONE process-wide Python
+        # logger (the last one added), so every FMU's messages would reach the last
+        # instance created (wrongly labelled), and once that instance is freed the
+        # proxy calls a freed callback (a crash).  pythonfmu passes each message as
+        # the format string itself with no arguments, so it arrives verbatim here.
         self._callbacks = cb      # keep alive as long as the instance
         self.slave.instantiate(loggingOn=True, callbacks=cb)
         self.alive = True

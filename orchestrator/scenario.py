@@ -177,6 +177,9 @@ def _check_experiment(sc: Scenario) -> None:
         raise UserError(f"experiment.stop_time = {ex['stop_time']!r} is shorter than one sample "
                         f"(controller.Ts = {sc.controller['Ts']!r} s)")
     n = ex["stop_time"] / sc.controller["Ts"]
+    if not math.isfinite(n):
+        raise UserError(f"experiment.stop_time = {ex['stop_time']!r} is not a finite number of samples "
+                        f"of controller.Ts = {sc.controller['Ts']!r} s")
     if abs(n - round(n)) > 1e-6 * max(1.0, n):
         raise UserError(f"experiment.stop_time = {ex['stop_time']!r} is not a whole number of samples "
                         f"of controller.Ts = {sc.controller['Ts']!r} s")
@@ -203,7 +206,8 @@ def find(name_or_path: Optional[str]) -> Optional[Path]:
     path = Path(name_or_path)
     if path.suffix == ".toml" or path.exists():
         if not path.is_file():
-            raise UserError(f"scenario file {name_or_path} does not exist")
+            raise UserError(f"scenario file {name_or_path} "
+                            f"{'is not a file' if path.exists() else 'does not exist'}")
         return path
     candidate = SCENARIO_DIR / f"{name_or_path}.toml"
     if candidate.is_file():

@@ -20,6 +20,7 @@ COMMANDS = {
     "run": "orchestrator.cmd_run",
     "plot": "orchestrator.cmd_plot",
     "sweep": "orchestrator.cmd_sweep",
+    "reproduce": "orchestrator.cmd_reproduce",
 }
 
 DESCRIPTION = """\

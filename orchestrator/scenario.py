@@ -44,6 +44,8 @@ EXPERIMENT_KEYS: Dict[str, Tuple[type, Any, str]] = {
     "plant_substeps": (int, 1, "an integer >= 1"),
     "description": (str, "", "any text"),
     "thesis": (str, "", "any text"),
+    "thesis_outcome": (str, "", 'empty, or what the thesis reports as an outcome: "converged", '
+                                '"chattering" or "diverged"'),
 }
 MASTER_KEYS: Dict[str, Tuple[type, Any, str]] = {
     "algorithm": (str, "gauss-seidel", " or ".join(f'"{a}"' for a in ALGORITHMS)),
@@ -168,6 +170,9 @@ def _check_experiment(sc: Scenario) -> None:
         raise UserError(f"experiment.name = {name!r} must be {EXPERIMENT_KEYS['name'][2]}")
     if not (math.isfinite(ex["stop_time"]) and ex["stop_time"] > 0):
         raise UserError(f"experiment.stop_time = {ex['stop_time']!r} is outside (0, inf) s")
+    if ex["thesis_outcome"] not in ("", "converged", "chattering", "diverged"):
+        raise UserError(f"experiment.thesis_outcome = {ex['thesis_outcome']!r} must be "
+                        f"{EXPERIMENT_KEYS['thesis_outcome'][2]}")
     if ex["plant_substeps"] < 1:
         raise UserError(f"experiment.plant_substeps = {ex['plant_substeps']!r} must be an integer >= 1")
     if ma["algorithm"] not in ALGORITHMS:

@@ -1,0 +1,149 @@
+"""map.png of a sweep folder: outcomes as a heat map, the analytic boundary over it, the thesis' scenarios marked.
+
+Reads sweep.csv and sweep.json only; the analytic boundary is the prediction
+of the setup's model (orchestrator/analysis.py) evaluated on a fine grid of the
+same axes, drawn as the contours between its predicted regions.
+"""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Dict, List, Optional
+
+import numpy as np
+
+from orchestrator import setups, sweep
+from orchestrator.errors import UserError
+
+CODES = {"converged": 0, "chattering": 1, "diverged": 2, "failed": 3}
+COLORS = ["#4caf50", "#ffb300", "#e53935", "#9e9e9e"]
+ANALYSED = {"controller.Ts", "controller.lambda", "controller.alpha", "controller.gamma", "controller.phi"}
+
+
+def _predicted(model: str, base: Dict, axes: List[Dict], mesh: List[np.ndarray]) -> Optional[np.ndarray]:
+    """Predicted outcome codes of ``model`` on the mesh, or None when no swept axis enters the analysis."""
+    from orchestrator import analysis
+    if not any(a["name"] in ANALYSED for a in axes):
+        return None
+    c = base["controller"]
+    out = np.empty(mesh[0].shape)
+    for idx in np.ndindex(out.shape):
+        p = {"lambda": c["lambda"], "Ts": c["Ts"], "alpha": c["alpha"], "gamma": c["gamma"], "phi": c["phi"]}
+        for a, m in zip(axes, mesh):
+            section, key = a["name"].split(".", 1)
+            if section == "controller" and key in p:
+                p[key] = float(m[idx])
+        try:
+            pred = analysis.analyze(lam=p["lambda"], ts=p["Ts"], alpha=p["alpha"], gamma=p["gamma"],
+                                    phi=p["phi"])["models"][model]["prediction"]
+            out[idx] = CODES[pred]
+        except (UserError, ValueError):
+            out[idx] = np.nan
+    return out
+
+
+def plot_map(folder: Path) -> Path:
+    """Draw ``folder``/map.png from its sweep.csv and sweep.json; returns the path."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.colors import ListedColormap
+    from matplotlib.patches import Patch
+    from orchestrator import reproduce, scenario
+    from orchestrator.plots import _save
+
+    folder = Path(folder)
+    try:
+        meta = json.loads((folder / sweep.SWEEP_META).read_text())
+    except (OSError, ValueError) as exc:
+        raise UserError(f"{folder} is not a sweep folder ({sweep.SWEEP_META}: {exc})") from None
+    rows = sweep.read_rows(folder / sweep.SWEEP_CSV)
+    axes = meta["grid"]
+    model = setups.MODEL_OF_SETUP[meta["setup"]]
+    shape = [len(a["values"]) for a in axes]
+    codes = np.full(int(np.prod(shape)), np.nan)
+    for i, r in rows.items():
+        codes[i] = CODES.get(r.get("outcome") or "failed", 3) if r.get("status") == "done" else 3
+    codes = codes.reshape(shape)
+    cmap = ListedColormap(COLORS)
+    fig, ax = plt.subplots(figsize=(8, 6))
+    title = f"{meta['scenario']['experiment']['name']}, setup {meta['setup']}: co-simulation outcomes; " \
+            f"lines: model {model}"
+    ax.set_title(title, fontsize=9)
+    x = np.array(axes[0]["values"])
+    if len(axes) == 1:
+        y = np.array([0.0, 1.0])
+        grid = np.vstack([codes, codes]).T
+        ax.set_yticks([])
+    else:
+        y = np.array(axes[1]["values"])
+        grid = codes
+    ax.pcolormesh(_edges(x, axes[0]["log"]), _edges(y, len(axes) > 1 and axes[1]["log"]), grid.T,
+                  cmap=cmap, vmin=-0.5, vmax=3.5, shading="flat")
+    fine_x = _fine(x, axes[0]["log"])
+    fine_y = _fine(y, len(axes) > 1 and axes[1]["log"]) if len(axes) > 1 else None
+    mesh = np.meshgrid(fine_x, fine_y, indexing="ij") if fine_y is not None else [fine_x[:, None]]
+    pred = _predicted(model, meta["scenario"], axes, mesh)
+    if pred is not None:
+        if fine_y is not None:
+            ax.contour(fine_x, fine_y, pred.T, levels=[0.5, 1.5], colors=["k", "k"],
+                       linestyles=["--", "-"], linewidths=1.5)
+        else:
+            p = pred[:, 0]
+            for xb in fine_x[1:][np.diff(p) != 0]:
+                ax.axvline(xb, color="k", ls="--", lw=1.5)
+    for name in reproduce.SCENARIOS:
+        try:
+            sc = scenario.load(name)
+        except UserError:
+            continue
+        vals = []
+        for a in axes:
+            section, key = a["name"].split(".", 1)
+            vals.append(getattr(sc, section)[key])
+        py = vals[1] if len(axes) > 1 else 0.5
+        ax.plot(vals[0], py, "k*", ms=10)
+        ax.annotate(name.replace("thesis-", ""), (vals[0], py), textcoords="offset points", xytext=(5, 5),
+                    fontsize=8)
+    if axes[0]["log"]:
+        ax.set_xscale("log")
+    if len(axes) > 1 and axes[1]["log"]:
+        ax.set_yscale("log")
+    ax.set_xlim(_edges(x, axes[0]["log"])[[0, -1]])
+    if len(axes) > 1:
+        ax.set_ylim(_edges(y, axes[1]["log"])[[0, -1]])
+    ax.set_xlabel(_label(axes[0]["name"]))
+    if len(axes) > 1:
+        ax.set_ylabel(_label(axes[1]["name"]))
+    handles = [Patch(color=c, label=n) for n, c in zip(CODES, COLORS)]
+    handles += [plt.Line2D([], [], color="k", ls="--", label=f"{model}: converged | not"),
+                plt.Line2D([], [], color="k", ls="-", label=f"{model}: chattering | diverged"),
+                plt.Line2D([], [], color="k", marker="*", ls="", label="thesis scenarios")]
+    ax.legend(handles=handles, fontsize=7, loc="best", framealpha=0.9)
+    fig.tight_layout()
+    path = folder / "map.png"
+    _save(fig, path)
+    plt.close(fig)
+    return path
+
+
+_UNITS = {"controller.Ts": "s", "controller.lambda": "1/s", "controller.phi": "rad/s", "controller.gamma": "rad/s"}
+
+
+def _label(name: str) -> str:
+    unit = _UNITS.get(name)
+    return f"{name} [{unit}]" if unit else name
+
+
+def _edges(v: np.ndarray, log: bool) -> np.ndarray:
+    if len(v) == 1:
+        return np.array([v[0] * 0.9, v[0] * 1.1]) if v[0] else np.array([-0.5, 0.5])
+    w = np.log(v) if log else v
+    mid = (w[1:] + w[:-1]) / 2
+    e = np.concatenate(([w[0] - (mid[0] - w[0])], mid, [w[-1] + (w[-1] - mid[-1])]))
+    return np.exp(e) if log else e
+
+
+def _fine(v: np.ndarray, log: bool, n: int = 60) -> np.ndarray:
+    lo, hi = _edges(v, log)[[0, -1]]
+    return np.geomspace(lo, hi, n) if log else np.linspace(lo, hi, n)

@@ -215,16 +215,16 @@ def predict(inside_stable: bool, reaching_stable: bool) -> str:
     return "chattering" if reaching_stable else "diverged"
 
 
-def model_for(computation_delay: bool, algorithm: str, plant_integrator_euler: bool = False) -> str:
-    """The model that describes a co-simulation setup.
+def model_for(computation_delay: bool, algorithm: str, plant_integrator_euler: bool = False) -> Optional[str]:
+    """The model that describes a co-simulation setup, or None when none of the three does.
 
     Gauss-Seidel with a zero-delay controller: ``zoh`` (``euler`` when the plant itself takes one
     forward-Euler step per sample); a delayed controller, or a Jacobi master, which hands the plant
-    the torque of the previous sample: ``zoh_delay``.
+    the torque of the previous sample: ``zoh_delay`` (None with the forward-Euler plant).
     """
     delayed = computation_delay or algorithm == "jacobi"
     if delayed:
-        return "zoh_delay"
+        return None if plant_integrator_euler else "zoh_delay"
     return "euler" if plant_integrator_euler else "zoh"
 
 
@@ -337,11 +337,15 @@ def radius_grid(model: str, lam_ts: np.ndarray, gain: np.ndarray) -> np.ndarray:
     return spectral_radius(model, lam_ts, gain)
 
 
+def outcome_codes(inside_radius: np.ndarray, reaching_radius: np.ndarray) -> np.ndarray:
+    """``predict`` on arrays of spectral radii: index into OUTCOMES (0 converged, 1 chattering, 2 diverged)."""
+    inside, reaching = np.broadcast_arrays(np.asarray(inside_radius) < 1.0, np.asarray(reaching_radius) < 1.0)
+    return np.where(inside, 0, np.where(reaching, 1, 2))
+
+
 def outcome_grid(model: str, lam_ts: np.ndarray, beta: np.ndarray, alpha: float) -> np.ndarray:
     """Predicted outcome code (index into OUTCOMES) on a grid of lambda Ts [-] and beta [-] at ``alpha``."""
-    inside = radius_grid(model, lam_ts, beta) < 1.0
-    reaching = np.broadcast_to(radius_grid(model, lam_ts, alpha) < 1.0, inside.shape)
-    return np.where(inside, 0, np.where(reaching, 1, 2))
+    return outcome_codes(radius_grid(model, lam_ts, beta), radius_grid(model, lam_ts, alpha))
 
 
 def root_locus(model: str, gain: float, lam_ts: np.ndarray) -> np.ndarray:

@@ -21,6 +21,7 @@ COMMANDS = {
     "plot": "orchestrator.cmd_plot",
     "sweep": "orchestrator.cmd_sweep",
     "reproduce": "orchestrator.cmd_reproduce",
+    "analyze": "orchestrator.cmd_analyze",
 }
 
 DESCRIPTION = """\

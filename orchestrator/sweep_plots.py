@@ -26,20 +26,16 @@ def _predicted(model: str, base: Dict, axes: List[Dict], mesh: List[np.ndarray])
     if not any(a["name"] in ANALYSED for a in axes):
         return None
     c = base["controller"]
-    out = np.empty(mesh[0].shape)
-    for idx in np.ndindex(out.shape):
-        p = {"lambda": c["lambda"], "Ts": c["Ts"], "alpha": c["alpha"], "gamma": c["gamma"], "phi": c["phi"]}
-        for a, m in zip(axes, mesh):
-            section, key = a["name"].split(".", 1)
-            if section == "controller" and key in p:
-                p[key] = float(m[idx])
-        try:
-            pred = analysis.analyze(lam=p["lambda"], ts=p["Ts"], alpha=p["alpha"], gamma=p["gamma"],
-                                    phi=p["phi"])["models"][model]["prediction"]
-            out[idx] = CODES[pred]
-        except (UserError, ValueError):
-            out[idx] = np.nan
-    return out
+    p = {k: np.full(mesh[0].shape, float(c[k])) for k in ("lambda", "Ts", "alpha", "gamma", "phi")}
+    for a, m in zip(axes, mesh):
+        section, key = a["name"].split(".", 1)
+        if section == "controller" and key in p:
+            p[key] = np.asarray(m, float)
+    beta = p["alpha"] + p["gamma"] / p["phi"]
+    codes = analysis.outcome_grid(model, p["lambda"] * p["Ts"], beta, p["alpha"]).astype(float)
+    bad = (p["Ts"] <= 0) | (p["alpha"] <= 0) | (p["alpha"] >= 2) | (p["phi"] <= 0) | (p["gamma"] < 0) | (p["lambda"] <= 0)
+    codes[bad] = np.nan
+    return codes
 
 
 def plot_map(folder: Path) -> Path:

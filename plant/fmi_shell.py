@@ -8,6 +8,7 @@ Standard library and pythonfmu only (bundled into both FMUs).
 """
 from __future__ import annotations
 
+import ctypes
 import math
 from typing import Any, Callable, Dict, Iterable
 
@@ -26,11 +27,34 @@ class State:
         self.inputs: Dict[str, float] = {v.name: float(v.start) for v in table if v.causality == spec.INPUT}
         self.initialized = False
         self.input_sets = 0     # how many input values have been set so far
+        self.slave: Any = None  # the FMU object the variables belong to (set by register)
+
+
+def refuse(state: State, message: str) -> None:
+    """Raise ValueError(message): pythonfmu returns fmi2Fatal and logs the message.
+
+    pythonfmu 0.7's C++ wrapper, when it catches the exception, releases its
+    references to the slave object, the slave's class and its log queue, and
+    releases them again when the instance is freed or reset: one release too
+    many, which frees live objects and crashes the host process later (at the
+    next fmi2Instantiate, or in the interpreter's garbage collection).  One
+    extra reference count on each of the three, taken for every refusal,
+    balances that.  It must be a bare count (Py_IncRef), not a reference kept
+    in a container: a visible reference is itself counted by the garbage
+    collector and would not make up for the missing one.
+    """
+    slave = state.slave
+    if slave is not None and hasattr(ctypes, "pythonapi"):
+        for obj in (type(slave), slave, getattr(slave, "log_queue", None)):
+            if obj is not None:
+                ctypes.pythonapi.Py_IncRef(ctypes.py_object(obj))
+    raise ValueError(message)
 
 
 def register(slave: Any, table: Iterable[spec.Variable], section: str, state: State,
              output: Callable[[str], Any]) -> None:
     """Register every row of ``table`` as an FMI variable of ``slave``."""
+    state.slave = slave
     for var in table:
         kind = _KINDS[var.type]
         if var.causality == spec.PARAMETER:
@@ -57,7 +81,7 @@ def _param_getter(state: State, name: str) -> Callable[[], Any]:
 def _param_setter(state: State, section: str, var: spec.Variable) -> Callable[[Any], None]:
     def setter(value: Any) -> None:
         if state.initialized:
-            raise ValueError(f"{section}.{var.name} is a fixed parameter: set it before initialisation")
+            refuse(state, f"{section}.{var.name} is a fixed parameter: set it before initialisation")
         state.params[var.name] = value
     return setter
 
@@ -69,8 +93,8 @@ def _input_getter(state: State, name: str) -> Callable[[], float]:
 def _input_setter(state: State, section: str, var: spec.Variable) -> Callable[[float], None]:
     def setter(value: float) -> None:
         if not math.isfinite(value):
-            raise ValueError(f"{section} input {var.name} = {value!r} is not finite "
-                             f"(allowed: any finite number, {var.unit or '1'})")
+            refuse(state, f"{section} input {var.name} = {value!r} is not finite "
+                          f"(allowed: any finite number, {var.unit or '1'})")
         state.inputs[var.name] = value
         state.input_sets += 1
     return setter
@@ -116,5 +140,5 @@ def check_parameters(section: str, state: State, validate: Callable) -> list:
     """Raise ValueError naming every bad parameter value; return the warnings to log."""
     errors, warnings = validate(state.params)
     if errors:
-        raise ValueError("; ".join(errors))
+        refuse(state, "; ".join(errors))
     return warnings

@@ -61,6 +61,9 @@ class RunInfo:
     log: List[str] = field(default_factory=list)
 
 
+_ABANDONED: List["_Slave"] = []     # instances that reported fmi2Fatal (see _Slave.abandon)
+
+
 class _Slave:
     """One FMU instance with logging on and its messages collected."""
 
@@ -111,6 +114,15 @@ class _Slave:
             self.slave.setInteger([v for v, _ in ints], [int(x) for _, x in ints])
         if bools:
             self.slave.setBoolean([v for v, _ in bools], [bool(x) for _, x in bools])
+
+    def abandon(self) -> None:
+        """After fmi2Fatal: never call the instance again (FMI 2.0 allows no further call;
+        pythonfmu has already released the instance's Python objects when it reported the
+        fatal error, and its fmi2FreeInstance releases them a second time, corrupting the
+        interpreter's heap).  The instance is kept referenced, never freed."""
+        if self.alive:
+            self.alive = False
+            _ABANDONED.append(self)
 
     def close(self) -> None:
         if not self.alive:
@@ -286,7 +298,10 @@ class Master:
             msg = f"{phase} failed at t = {t:.6g} s: {exc} {which}"
             if "fatal" in str(exc).lower():
                 for inst in (plant, ctrl):
-                    inst.close()
+                    if any(" FATAL]" in m for m in inst.messages):
+                        inst.abandon()
+                    else:
+                        inst.close()
             return self._ended(False, "fmu_error", t, msg)
 
     def _culprit(self, plant: _Slave, ctrl: _Slave) -> str:

@@ -1,0 +1,198 @@
+"""Shared fixtures: both FMUs built once per session, and fmpy instances of them.
+
+``fmus`` builds ScaraPlant.fmu and DsmcController.fmu into a temporary folder
+with ``orchestrator.build.build_all`` and extracts each once.  ``instantiate``
+makes fmpy ``FMU2Slave`` instances (loggingOn=True) whose log messages are
+captured per instance, and frees them when the test ends.
+
+Log capture: fmpy's native logger proxy formats the variadic message and calls
+one Python callback; a single callback structure is shared by every instance
+(the proxy keeps one Python logger), and the messages are routed to the
+instance by its (unique) instance name.
+"""
+from __future__ import annotations
+
+import ctypes
+import itertools
+import sys
+from ctypes import byref
+from pathlib import Path
+from typing import Any, Dict, List, NamedTuple, Tuple
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
+
+import fmpy  # noqa: E402
+from fmpy.fmi2 import (FMU2Slave, calloc, fmi2CallbackAllocateMemoryTYPE,  # noqa: E402
+                       fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, free)
+
+from orchestrator import build  # noqa: E402
+
+OK, WARNING, DISCARD, ERROR, FATAL = 0, 1, 2, 3, 4
+
+
+class Message(NamedTuple):
+    status: int
+    category: str
+    text: str
+
+
+_ROUTES: Dict[str, List[Message]] = {}
+
+
+def _logger(env, instance_name, status, category, message):
+    name = instance_name.decode() if instance_name else ""
+    msg = Message(int(status), category.decode() if category else "", message.decode() if message else "")
+    _ROUTES.setdefault(name, []).append(msg)
+
+
+_CALLBACKS = fmi2CallbackFunctions()
+_CALLBACKS.logger = fmi2CallbackLoggerTYPE(_logger)
+_CALLBACKS.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+_CALLBACKS.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+try:
+    from fmpy.logging import addLoggerProxy
+    addLoggerProxy(byref(_CALLBACKS))
+except Exception:  # pragma: no cover - the raw (unformatted) message is still delivered
+    pass
+
+_COUNTER = itertools.count()
+_KEEP_LOADED: List[Any] = []
+
+
+class BuiltFmu(NamedTuple):
+    """One FMU of the session build: archive, GUID, parsed model description, extracted folder."""
+
+    model: str
+    path: Path
+    guid: str
+    md: Any                 # fmpy ModelDescription
+    unzipdir: str
+    variables: Dict[str, Any]   # name -> fmpy ScalarVariable
+
+
+class Instance:
+    """An fmpy FMU2Slave with access by variable name and the messages it logged."""
+
+    def __init__(self, fmu: BuiltFmu, label: str) -> None:
+        self.fmu = fmu
+        self.name = f"{label}_{next(_COUNTER)}"
+        self.messages: List[Message] = _ROUTES.setdefault(self.name, [])
+        self.slave = FMU2Slave(guid=fmu.md.guid, unzipDirectory=fmu.unzipdir,
+                               modelIdentifier=fmu.md.coSimulation.modelIdentifier,
+                               instanceName=self.name)
+        self.slave.instantiate(loggingOn=True, callbacks=_CALLBACKS)
+        self.freed = False
+
+    def vr(self, name: str) -> int:
+        return self.fmu.variables[name].valueReference
+
+    def set(self, **values: Any) -> None:
+        """Set variables by name (Real, Integer or Boolean by the variable's type)."""
+        groups: Dict[str, Tuple[List[int], List[Any]]] = {}
+        for name, value in values.items():
+            typ = self.fmu.variables[name].type
+            refs, vals = groups.setdefault(typ, ([], []))
+            refs.append(self.vr(name))
+            vals.append(value)
+        for typ, (refs, vals) in groups.items():
+            getattr(self.slave, f"set{typ}")(refs, vals)
+
+    def get(self, *names: str) -> List[Any]:
+        """Values of the named variables, in order."""
+        out = []
+        for name in names:
+            typ = self.fmu.variables[name].type
+            out.append(getattr(self.slave, f"get{typ}")([self.vr(name)])[0])
+        return out
+
+    def get1(self, name: str) -> Any:
+        return self.get(name)[0]
+
+    def init(self, start_time: float = 0.0, **params: Any) -> None:
+        """setupExperiment, enterInitializationMode, set ``params``, exitInitializationMode."""
+        self.slave.setupExperiment(startTime=start_time)
+        self.slave.enterInitializationMode()
+        if params:
+            self.set(**params)
+        self.slave.exitInitializationMode()
+
+    def step(self, t: float, h: float) -> None:
+        self.slave.doStep(currentCommunicationPoint=t, communicationStepSize=h)
+
+    def free(self, terminate: bool = True) -> None:
+        """fmi2Terminate (not after fmi2Fatal, or when told not to) and fmi2FreeInstance, once."""
+        if not self.freed:
+            self.freed = True
+            if terminate and not any(m.status == FATAL for m in self.messages):
+                try:
+                    self.slave.terminate()
+                except Exception:
+                    pass
+            self.slave.freeInstance()
+
+
+def _vars(md) -> Dict[str, Any]:
+    return {v.name: v for v in md.modelVariables}
+
+
+@pytest.fixture(scope="session")
+def fmus(tmp_path_factory) -> Dict[str, BuiltFmu]:
+    """Both FMUs built once into a temporary folder and extracted once: model -> BuiltFmu."""
+    out = tmp_path_factory.mktemp("fmus")
+    built = build.build_all(out)
+    result = {}
+    for b in built:
+        md = fmpy.read_model_description(str(b.path))
+        unzipdir = fmpy.extract(str(b.path), unzipdir=str(tmp_path_factory.mktemp(b.model)))
+        result[b.model] = BuiltFmu(b.model, b.path, b.guid, md, unzipdir, _vars(md))
+        # Keep each FMU's shared library loaded for the whole session: fmpy's freeInstance
+        # unloads it (dlclose), and loading pythonfmu's library again into the same process
+        # after it was unloaded crashes (segmentation fault on the next instantiate).
+        lib = Path(unzipdir, "binaries", fmpy.platform, md.coSimulation.modelIdentifier + fmpy.sharedLibraryExtension)
+        _KEEP_LOADED.append(ctypes.CDLL(str(lib)))
+    return result
+
+
+@pytest.fixture
+def instantiate(fmus):
+    """Factory: instantiate("ScaraPlant" | "DsmcController") -> Instance; all freed at teardown."""
+    made: List[Instance] = []
+
+    def make(model: str) -> Instance:
+        inst = Instance(fmus[model], model)
+        made.append(inst)
+        return inst
+
+    yield make
+    for inst in reversed(made):
+        inst.free()
+
+
+def gauss_seidel(plant: Instance, ctrl: Instance, n: int, h: float, t0: float = 0.0,
+                 record_ctrl=("tau1", "tau2", "s1", "s2", "e1", "e2", "q1_d", "q2_d"),
+                 record_plant=("q1", "q2", "qd1", "qd2")):
+    """n Gauss-Seidel steps (plant outputs -> controller inputs -> controller outputs -> plant inputs,
+    then step both) at t = t0 + k h; one row per communication point k = 0..n-1: plant values
+    read at t_k followed by controller values read at t_k (after its inputs were set)."""
+    rows = []
+    for k in range(n):
+        t = t0 + k * h
+        y = plant.get(*record_plant)
+        ctrl.set(q1=y[0], q2=y[1], qd1=y[2], qd2=y[3])
+        c = ctrl.get(*record_ctrl)
+        tau = dict(zip(record_ctrl, c))
+        plant.set(tau1=tau["tau1"], tau2=tau["tau2"])
+        rows.append(tuple(y) + tuple(c))
+        plant.step(t, h)
+        ctrl.step(t, h)
+    return rows
+
+
+@pytest.fixture
+def gs():
+    """The Gauss-Seidel loop above, as a fixture (test modules do not import conftest)."""
+    return gauss_seidel

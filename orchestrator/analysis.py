@@ -150,6 +150,7 @@ def crossings(p0: np.ndarray, p1: np.ndarray) -> np.ndarray:
 
 def _refine(p0: np.ndarray, p1: np.ndarray, guess: float, lo: float, hi: float) -> float:
     """The stability boundary between test points lo and hi (stabilities differ), near ``guess``."""
+    lo, hi = min(lo, hi), max(lo, hi)
     s_lo = _poly_stable(p0 + lo * p1)
     eps = 1e-8 * guess
     if lo < guess - eps and guess + eps < hi and \

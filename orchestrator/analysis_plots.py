@@ -68,7 +68,8 @@ def outcome_regions(path: Path, alpha: float, point: Point = None) -> Path:
     fig, axes = plt.subplots(1, 3, figsize=(15, 4.8), sharey=True, constrained_layout=True)
     for ax, model in zip(axes, analysis.MODELS):
         code = analysis.outcome_codes(rho[model], analysis.radius_grid(model, x[None, :], alpha))
-        ax.pcolormesh(x, b, code, cmap=ListedColormap(OUTCOME_COLORS), vmin=-0.5, vmax=2.5, shading="nearest")
+        ax.imshow(code, origin="lower", aspect="auto", interpolation="nearest",
+                  extent=(0.0, x[-1], 0.0, b[-1]), cmap=ListedColormap(OUTCOME_COLORS), vmin=-0.5, vmax=2.5)
         ax.axhline(alpha, color="k", lw=0.6, ls=":")
         if point:
             ax.plot(*point, marker="*", ms=14, color="k", ls="none")

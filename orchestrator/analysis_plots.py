@@ -70,14 +70,15 @@ def outcome_regions(path: Path, alpha: float, point: Point = None) -> Path:
         code = analysis.outcome_codes(rho[model], analysis.radius_grid(model, x[None, :], alpha))
         ax.imshow(code, origin="lower", aspect="auto", interpolation="nearest",
                   extent=(0.0, x[-1], 0.0, b[-1]), cmap=ListedColormap(OUTCOME_COLORS), vmin=-0.5, vmax=2.5)
-        ax.axhline(alpha, color="k", lw=0.6, ls=":")
+        ax.axhspan(0.0, alpha, facecolor="white", alpha=0.55, hatch="//", edgecolor="0.6", lw=0)
         if point:
             ax.plot(*point, marker="*", ms=14, color="k", ls="none")
         ax.set_title(f"{model}: {analysis.DESCRIPTIONS[model]}", fontsize=10)
         ax.set_xlabel("lambda Ts [-]")
     axes[0].set_ylabel("beta = alpha + gamma/phi [-]")
     handles = [Patch(color=c, label=o) for c, o in zip(OUTCOME_COLORS, analysis.OUTCOMES)]
-    handles.append(plt.Line2D([], [], color="k", lw=0.6, ls=":", label=f"beta = alpha = {alpha:g}"))
+    handles.append(Patch(facecolor="white", hatch="//", edgecolor="0.6",
+                         label=f"beta < alpha = {alpha:g}: not reachable (gamma >= 0)"))
     if point:
         handles.append(plt.Line2D([], [], marker="*", ms=12, color="k", ls="none",
                                   label=f"given: lambda Ts = {point[0]:.3g}, beta = {point[1]:.3g}"))

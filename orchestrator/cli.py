@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 from typing import List, Optional
 
@@ -61,6 +62,12 @@ def main(argv: Optional[List[str]] = None) -> int:
     except KeyboardInterrupt:
         print(f"scara-cosim {args.command}: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:           # e.g. `scara-cosim analyze --json | head`
+        try:
+            sys.stdout = open(os.devnull, "w")
+        except OSError:
+            pass
+        return 0
     return int(code or 0)
 
 

@@ -36,6 +36,7 @@ SCENARIO_DIR = ROOT / "scenarios"
 DEFAULT_NAME = "default"
 DEFAULT_SCENARIO = "thesis-fig13"   # what `run` uses when no scenario is given
 ALGORITHMS = ("gauss-seidel", "jacobi")
+MAX_STEPS = 1e9   # plant communication steps of one run (2000 s at Ts = 1 ms is 2e6)
 
 # experiment and master keys: name -> (type, default, allowed text)
 EXPERIMENT_KEYS: Dict[str, Tuple[type, Any, str]] = {
@@ -185,6 +186,10 @@ def _check_experiment(sc: Scenario) -> None:
     if not math.isfinite(n):
         raise UserError(f"experiment.stop_time = {ex['stop_time']!r} is not a finite number of samples "
                         f"of controller.Ts = {sc.controller['Ts']!r} s")
+    steps = n * ex["plant_substeps"]
+    if steps > MAX_STEPS:
+        raise UserError(f"experiment.stop_time / controller.Ts * experiment.plant_substeps = {steps:.3g} "
+                        f"plant steps is more than {MAX_STEPS:.0e}: make Ts larger or the run shorter")
     if abs(n - round(n)) > 1e-6 * max(1.0, n):
         raise UserError(f"experiment.stop_time = {ex['stop_time']!r} is not a whole number of samples "
                         f"of controller.Ts = {sc.controller['Ts']!r} s")

@@ -1,0 +1,89 @@
+"""reproduce: the short version (8 s of simulated time) through the CLI.
+
+The table has all 15 rows; wherever the matching model predicts divergence
+with a clear margin (both loops' spectral radius >= 1.05) the run diverges;
+wherever it predicts stability with a clear margin (inside loop <= 0.95) the run
+converges, or chatters with |s| inside a stated bound; the Fig. 11 energy check's
+energy never rises.
+"""
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from orchestrator import cli, energy, reproduce, setups
+
+MARGIN = 0.05
+# a stable inside loop may still chatter on the nonlinear arm, but only about the layer:
+# |s| over the tail stays below this many phi
+CHATTER_BOUND_PHI = 20.0
+
+
+@pytest.fixture(scope="module")
+def report(tmp_path_factory):
+    out = tmp_path_factory.mktemp("reproduce")
+    code = cli.main(["reproduce", "--out", str(out), "--stop-time", "8", "--quiet"])
+    assert code == 0
+    return out
+
+
+def test_table_has_every_scenario_in_every_setup(report):
+    rows = json.loads((report / "table.json").read_text())
+    assert len(rows) == 15
+    assert {(r["scenario"], r["setup"]) for r in rows} == {
+        (s, u) for s in reproduce.SCENARIOS for u in setups.NAMES}
+    csv_lines = (report / "table.csv").read_text().strip().splitlines()
+    assert len(csv_lines) == 16
+    for name in ("report.md", "report.html", "energy.png", "root_locus.png"):
+        assert (report / name).stat().st_size > 0
+    for r in rows:
+        assert (report / r["folder"] / "summary.json").is_file()
+        assert (report / r["folder"] / "tracking.png").is_file()
+
+
+def _radii(row):
+    from orchestrator import analysis
+    pred = analysis.analyze(lam=row["lambda"], ts=row["Ts"], alpha=0.5, gamma=0.01, phi=row["phi"])
+    m = pred["models"][row["model"]]
+    return m["spectral_radius"], m["reaching"]["spectral_radius"]
+
+
+def test_clear_predictions_hold(report):
+    rows = json.loads((report / "table.json").read_text())
+    checked_div = checked_stable = 0
+    for r in rows:
+        inside, reaching = _radii(r)
+        if inside >= 1 + MARGIN and reaching >= 1 + MARGIN:
+            assert r["outcome"] == "diverged", r
+            checked_div += 1
+        elif inside <= 1 - MARGIN:
+            assert r["outcome"] in ("converged", "chattering"), r
+            assert r["max_abs_s_tail"] <= CHATTER_BOUND_PHI * r["phi"], r
+            checked_stable += 1
+    # the thesis' table has both kinds with a clear margin: the test must have checked some of each
+    assert checked_div >= 3 and checked_stable >= 5
+
+
+def test_report_states_each_disagreement(report):
+    rows = json.loads((report / "table.json").read_text())
+    md = (report / "report.md").read_text()
+    for r in rows:
+        if r["agrees_with_thesis"] is False or not r["agrees_with_prediction"]:
+            assert f"{r['scenario']} / {r['setup']}:" in md
+
+
+def test_energy_never_rises(report):
+    fmu = report.parent  # unused; the check runs on the project's FMUs
+    from orchestrator.fmu_files import default_paths
+    check = energy.energy_check(default_paths()["ScaraPlant"], stop_time=25.0)
+    assert check["monotone"], check["max_rise"]
+    assert check["E_end"] < check["E_start"]
+    assert check["t_rest"] is not None and check["t_rest"] < 25.0
+
+
+def test_bad_arguments_are_refused(tmp_path, capsys):
+    assert cli.main(["reproduce", "--out", str(tmp_path / "r"), "--stop-time", "-1"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--stop-time -1.0 is outside (0, inf) s" in err[0]
+    assert not (tmp_path / "r").exists()

@@ -32,7 +32,7 @@ class ScaraPlant(Fmi2Slave):
         self.out = {}
         self.k = variables.coefficients(self.state.params)
         self._update_outputs(self._initial_state(), (0.0, 0.0), 0)
-        fmi_shell.register(self, variables.TABLE, "plant", self.state, self.out.__getitem__)
+        fmi_shell.register(self, variables.TABLE, "plant", self.state, self._output)
         fmi_shell.index_variables(self)
 
     def _initial_state(self):
@@ -46,21 +46,40 @@ class ScaraPlant(Fmi2Slave):
         self.out.update(q1=y[0], q2=y[1], qd1=y[2], qd2=y[3], qdd1=qdd[0], qdd2=qdd[1],
                         E_kin=kin, E_pot=pot, E_total=kin + pot, x_tip=x, y_tip=yy, n_deriv=n_eval)
 
+    def _output(self, name):
+        if not self.state.initialized:
+            self._initial_outputs()
+        return self.out[name]
+
+    def _initial_outputs(self) -> None:
+        """Before exitInitializationMode: the outputs at the start from the parameters and inputs
+        set so far (the InitialUnknowns).  Values that exitInitializationMode will refuse leave
+        the last consistent outputs in place."""
+        errors, _ = variables.validate(self.state.params)
+        if errors:
+            return
+        self.k = variables.coefficients(self.state.params)
+        self.integ = self._make_integrator()
+        self._update_outputs(self.integ.y, self._accel(), self.integ.n_eval)
+        self.integ = None
+
+    def _make_integrator(self):
+        p = self.state.params
+        fc, b, y0 = (p["fc1"], p["fc2"]), (p["b1"], p["b2"]), self._initial_state()
+        if p["integrator"] == variables.EULER:
+            return integrator.EulerIntegrator(self.k, fc, b, y0)
+        return integrator.ArmIntegrator(self.k, fc, b, p["rtol"], p["atol"], y0)
+
     def setup_experiment(self, start_time, stop_time=None, tolerance=None):
         self.t = start_time
 
     def exit_initialization_mode(self):
         for msg in fmi_shell.check_parameters("plant", self.state, variables.validate):
             self.log(msg, Fmi2Status.warning)
-        p = self.state.params
-        self.k = k = variables.coefficients(p)
-        fc, b, y0 = (p["fc1"], p["fc2"]), (p["b1"], p["b2"]), self._initial_state()
-        if p["integrator"] == variables.EULER:
-            self.integ = integrator.EulerIntegrator(k, fc, b, y0)
-        else:
-            self.integ = integrator.ArmIntegrator(k, fc, b, p["rtol"], p["atol"], y0)
+        self.k = variables.coefficients(self.state.params)
+        self.integ = self._make_integrator()
         self.state.initialized = True
-        self._update_outputs(y0, self._accel(), self.integ.n_eval)
+        self._update_outputs(self.integ.y, self._accel(), self.integ.n_eval)
 
     def _accel(self):
         u = self.state.inputs

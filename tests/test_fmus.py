@@ -127,6 +127,39 @@ def test_plant_outputs_have_no_direct_dependency_on_inputs(fmus):
     assert initial == set(outs)
 
 
+def test_plant_outputs_do_not_change_when_inputs_are_set(instantiate):
+    plant = instantiate("ScaraPlant")
+    plant.init(grav=9.81, q1_0=0.4, qd2_0=0.3)
+    plant.set(tau1=1.0, tau2=-0.5)
+    plant.step(0.0, 0.01)
+    before = plant.get(*PLANT_OUTPUTS)
+    plant.set(tau1=50.0, tau2=20.0, tau_dist1=-3.0, tau_dist2=4.0)
+    assert plant.get(*PLANT_OUTPUTS) == before
+    plant.step(0.01, 0.01)
+    assert plant.get(*PLANT_OUTPUTS) != before
+
+
+def test_plant_initial_unknowns_in_initialization_mode(instantiate):
+    """The outputs are InitialUnknowns: in Initialization Mode they follow the parameters set."""
+    plant = instantiate("ScaraPlant")
+    plant.slave.setupExperiment(startTime=0.0)
+    plant.slave.enterInitializationMode()
+    plant.set(grav=9.81, q1_0=0.3, q2_0=-0.2, qd1_0=0.1, tau1=0.5)
+    k = dynamics.coefficients(10.0, 5.0, 1.0, 0.5, 1.0, 0.5, 0.3, 9.81)
+    y0 = (0.3, -0.2, 0.1, 0.0)
+    in_init = plant.get(*PLANT_OUTPUTS)
+    kin, pot = dynamics.energy(k, *y0)
+    assert in_init[:4] == list(y0)
+    assert in_init[4:6] == list(dynamics.forward(k, *y0, 0.5, 0.0))
+    assert in_init[6:9] == [kin, pot, kin + pot]
+    plant.set(J2=0.0, M2=0.0)                   # will be refused: reading outputs must not fail
+    assert plant.get(*PLANT_OUTPUTS) == in_init
+    plant.set(J2=5.0, M2=0.5)
+    plant.slave.exitInitializationMode()
+    assert plant.get(*PLANT_OUTPUTS) == in_init  # the same values after initialisation
+    assert plant.messages == []
+
+
 def test_controller_tau_s_e_depend_directly_on_the_inputs(fmus):
     outs, initial = _structure(fmus["DsmcController"].path)
     assert set(outs) == set(CTRL_OUTPUTS)

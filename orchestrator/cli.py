@@ -23,6 +23,7 @@ COMMANDS = {
     "sweep": "orchestrator.cmd_sweep",
     "reproduce": "orchestrator.cmd_reproduce",
     "analyze": "orchestrator.cmd_analyze",
+    "export-ssp": "orchestrator.cmd_export_ssp",
 }
 
 DESCRIPTION = """\

@@ -42,6 +42,11 @@ def register(sub) -> None:
     p.add_argument("--fmus", type=Path, metavar="DIR",
                    help=f"folder with ScaraPlant.fmu and DsmcController.fmu (default: {build.DEFAULT_OUT}, "
                         f"built when missing or stale)")
+    p.add_argument("--engine", choices=("fmpy", "libcosim"), default="fmpy",
+                   help="FMI master: fmpy = this project's master (Gauss-Seidel or Jacobi, default); "
+                        "libcosim = the Open Simulation Platform's fixed-step master through the exported "
+                        "SSP package (Jacobi-style: scenario.toml records master.algorithm = \"jacobi\"; "
+                        "needs libcosimpy; see docs/interop.md)")
     p.set_defaults(func=run)
 
 
@@ -65,6 +70,9 @@ def run(args: argparse.Namespace) -> int:
     from orchestrator.master import Master
 
     sc = scenario.load(args.scenario, args.sets)
+    if args.engine == "libcosim":
+        from orchestrator import libcosim_engine
+        libcosim_engine.check(sc)       # bad input refused before anything is written
     out = args.out if args.out is not None else Path("results") / sc.name
     runner.prepare_folder(out)
     echo = (lambda line: None) if args.quiet else (lambda line: print(line, file=sys.stderr))
@@ -72,8 +80,12 @@ def run(args: argparse.Namespace) -> int:
         echo(f"warning: {w}")
     fmu_dir = ensure_fmus(args.fmus, args.quiet)
     paths = default_paths(fmu_dir)
-    with Master(paths["ScaraPlant"], paths["DsmcController"], echo=echo) as master:
-        summary = runner.simulate(sc, out, master, progress_bar=not args.quiet)
+    if args.engine == "libcosim":
+        summary = libcosim_engine.simulate(sc, out, paths["ScaraPlant"], paths["DsmcController"], echo,
+                                           progress_bar=not args.quiet)
+    else:
+        with Master(paths["ScaraPlant"], paths["DsmcController"], echo=echo) as master:
+            summary = runner.simulate(sc, out, master, progress_bar=not args.quiet)
     figures = []
     if not args.no_plots and summary["rows"] > 1:
         from orchestrator import plots

@@ -1,0 +1,71 @@
+"""``scara-cosim export-ssp [SCENARIO] [--set SECTION.KEY=VALUE ...] [--out FILE.ssp] [--fmus DIR]``."""
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from orchestrator import scenario
+
+HELP = """\
+Write the co-simulated system of one scenario as an SSP 1.0 package (System
+Structure and Parameterization, Modelica Association), for other FMI tools:
+
+  SystemStructure.ssd           components "plant" (ScaraPlant.fmu) and "controller"
+                                (DsmcController.fmu); connections plant q1, q2, qd1, qd2 ->
+                                controller q1, q2, qd1, qd2 and controller tau1, tau2 ->
+                                plant tau1, tau2; every parameter value of the scenario
+                                (defaults included) as inline ssv:ParameterSets; units;
+                                a DefaultExperiment (0 .. stop_time)
+  resources/ScaraPlant.fmu      the two FMUs
+  resources/DsmcController.fmu
+
+The .ssd is checked against the SSP 1.0 XML schemas before the file is written
+(whole: a temporary file, then a rename). OSP annotations (read by libcosim,
+ignored by other tools) give the fixed step: the plant steps Ts/plant_substeps,
+the controller Ts. Load it in libcosim with CosimExecution.from_ssp_file (see
+docs/interop.md); 'scara-cosim run --engine libcosim' does that for you.
+
+SCENARIO is a shipped name (%(names)s) or a path to a .toml file; without it
+the thesis' Fig. 13-18 case is exported. The FMUs are built first when missing
+or older than their sources.
+"""
+
+
+def register(sub) -> None:
+    p = sub.add_parser("export-ssp", help="write one scenario as an SSP 1.0 package (.ssp) for other FMI tools",
+                       description=HELP % {"names": ", ".join(scenario.available())},
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("scenario", nargs="?", metavar="SCENARIO", help="scenario name or .toml path")
+    p.add_argument("--set", dest="sets", action="append", default=[], metavar="SECTION.KEY=VALUE",
+                   help="override one value, e.g. --set controller.lambda=10 (repeatable)")
+    p.add_argument("--out", type=Path, metavar="FILE.ssp",
+                   help="the package to write (default: <scenario name>.ssp in the current folder)")
+    p.add_argument("--fmus", type=Path, metavar="DIR",
+                   help="folder with ScaraPlant.fmu and DsmcController.fmu (default: the project's fmus/, "
+                        "built when missing or stale)")
+    p.add_argument("--quiet", action="store_true", help="print nothing but errors")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from orchestrator import ssp
+    from orchestrator.cmd_run import ensure_fmus
+    from orchestrator.errors import UserError
+    from orchestrator.fmu_files import default_paths
+
+    sc = scenario.load(args.scenario, args.sets)
+    out = ssp.check_target(args.out if args.out is not None else Path(f"{sc.name}.ssp"))
+    echo = (lambda line: None) if args.quiet else (lambda line: print(line, file=sys.stderr))
+    for w in sc.warnings:
+        echo(f"warning: {w}")
+    try:
+        ssp.timing(sc)
+    except UserError as exc:
+        echo(f"warning: libcosim will not run this package: {exc}")
+    fmu_dir = ensure_fmus(args.fmus, args.quiet)
+    ssp.export(sc, out, default_paths(fmu_dir))
+    if not args.quiet:
+        print(f"wrote {out} (scenario {sc.name}: components plant, controller; "
+              f"Ts = {sc.Ts!r} s, stop_time = {sc.experiment['stop_time']!r} s)")
+    return 0

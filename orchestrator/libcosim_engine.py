@@ -1,0 +1,432 @@
+"""libcosim (Open Simulation Platform) as a second FMI master for the same two FMUs.
+
+libcosimpy 0.0.6 wraps libcosim/libcosimc 0.11.2.  Its fixed-step algorithm
+steps every FMU from t_n to t_(n+1) with the inputs it has, then passes each
+output on to the connected inputs: a Jacobi master.  With the controller's
+computation_delay = false the torque computed from y(t_k) therefore reaches
+the plant at t_(k+1), exactly like our Jacobi master and like
+computation_delay = true in any master (SPEC section 5; controller/fmu.py).
+The test suite (tests/interop/test_libcosim.py) pins both facts.
+
+Two ways to build the libcosim system:
+
+* ``wiring="ssp"`` (default): the scenario is exported as an SSP package
+  (orchestrator/ssp.py) and loaded with ``CosimExecution.from_ssp_file``.
+  Its OSP annotations give the plant the step Ts / plant_substeps and the
+  controller the step Ts (libcosim's decimation), so plant_substeps works.
+* ``wiring="manual"``: ``add_local_slave``, ``connect_real_variables`` and
+  the ``*_initial_value`` calls.  libcosimc 0.11 has no per-FMU step size in
+  its C API, so this wiring runs plant_substeps = 1 only (UserError otherwise).
+
+Time in libcosim is an integer number of nanoseconds: Ts / plant_substeps must
+be a whole number of nanoseconds (UserError otherwise, see ``ssp.timing``).
+
+``LibcosimMaster`` has the interface ``runner.simulate`` uses (``run(sc,
+sink, progress) -> RunInfo``, ``guids``, ``close``), so a libcosim run writes
+the same result folder as an fmpy run: the values libcosim observed after
+initialisation and after every step are fed, row by row, to the same
+``results.ResultSink``.  Rows are the plant's communication points; the
+controller columns hold the controller outputs that libcosim passed to the
+plant at that point (what our Jacobi master records).  FMU log messages go to
+libcosim's own log (stderr, warnings and above); summary.json's fmu_log is
+empty.
+"""
+from __future__ import annotations
+
+import ctypes
+import dataclasses
+import sys
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable, Dict, List, Optional
+
+from controller import variables as controller_vars
+from orchestrator import ssp
+from orchestrator.errors import UserError
+from orchestrator.fmu_files import default_paths, open_fmu
+from orchestrator.master import CTRL_OUT, PLANT_OUT, RunInfo
+from orchestrator.scenario import Scenario
+from plant import spec
+from plant import variables as plant_vars
+
+WIRINGS = ("ssp", "manual")
+CHUNK = 1024                     # steps per libcosim call between reads of the observer
+_REAL, _INTEGER = 0, 1           # cosim_variable_type
+
+
+def available() -> Optional[str]:
+    """None when libcosimpy can be used here, else why not (one line)."""
+    try:
+        from libcosimpy._internal import libcosimc
+        libcosimc()
+    except Exception as exc:  # ImportError, OSError (no libcosimc for this platform)
+        return f"libcosimpy is not usable here ({type(exc).__name__}: {exc}); install it with " \
+               f"'pip install libcosimpy' (Linux x86_64 and Windows only)"
+    return None
+
+
+_LOG_LEVEL_SET = False
+
+
+def _require() -> None:
+    """UserError unless libcosimpy works; the first call sets libcosim's log level to warnings."""
+    global _LOG_LEVEL_SET
+    why = available()
+    if why:
+        raise UserError(why)
+    if not _LOG_LEVEL_SET:
+        set_log_level("warning")
+        _LOG_LEVEL_SET = True
+
+
+class _Version(ctypes.Structure):
+    _fields_ = [("major", ctypes.c_int), ("minor", ctypes.c_int), ("patch", ctypes.c_int)]
+
+
+def versions() -> Dict[str, str]:
+    """libcosim's and libcosimpy's versions."""
+    from importlib import metadata
+    from libcosimpy._internal import libcosimc
+
+    fn = libcosimc().cosim_libcosim_version
+    fn.restype = _Version
+    v = fn()
+    try:
+        py = metadata.version("libcosimpy")
+    except metadata.PackageNotFoundError:
+        py = "unknown"
+    return {"libcosim": f"{v.major}.{v.minor}.{v.patch}", "libcosimpy": py}
+
+
+def set_log_level(level: str = "warning") -> None:
+    """libcosim's console log level (process-wide): trace, debug, info, warning, error, fatal."""
+    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+    log_output_level(CosimLogLevel[level.upper()])
+
+
+def _last_error() -> str:
+    from libcosimpy._internal import get_last_error_message
+    try:
+        return get_last_error_message() or "(libcosim gave no message)"
+    except Exception:
+        return "(libcosim gave no message)"
+
+
+class _Samples:
+    """A buffered time-series observer read through libcosimc directly.
+
+    (libcosimpy 0.0.6's ``time_series_real_samples`` trims its result by
+    counting zero step numbers, which drops a sample whenever step 0 is in
+    the range; the C function returns the count itself.)"""
+
+    def __init__(self, execution, buffer: int):
+        from libcosimpy.CosimObserver import CosimObserver
+        from libcosimpy._internal import libcosimc
+
+        self.obs = CosimObserver.create_time_series(buffer)
+        if not execution.add_observer(self.obs):
+            raise RuntimeError(f"libcosim: cannot add an observer: {_last_error()}")
+        lib = libcosimc()
+        self._real = lib.cosim_observer_slave_get_real_samples
+        self._real.restype = ctypes.c_int64
+        self._int = lib.cosim_observer_slave_get_integer_samples
+        self._int.restype = ctypes.c_int64
+        self.n = buffer
+        self.steps = (ctypes.c_int64 * buffer)()
+        self.times = (ctypes.c_int64 * buffer)()
+
+    def watch(self, slave: int, vr: int, kind: int) -> None:
+        from libcosimpy.CosimEnums import CosimVariableType
+        if not self.obs.start_time_series(slave, vr, CosimVariableType(kind)):
+            raise RuntimeError(f"libcosim: cannot observe variable {vr} of slave {slave}: {_last_error()}")
+
+    def reals(self, slave: int, vr: int, from_step: int, out) -> int:
+        """Fill ``out`` (c_double array) with samples from ``from_step`` on; returns how many; steps in self.steps."""
+        n = self._real(self.obs.ptr(), ctypes.c_int(slave), ctypes.c_uint32(vr), ctypes.c_int64(from_step),
+                       ctypes.c_size_t(min(len(out), self.n)), out, self.steps, self.times)
+        if n < 0:
+            raise RuntimeError(f"libcosim: cannot read samples of variable {vr} of slave {slave}: {_last_error()}")
+        return int(n)
+
+    def integers(self, slave: int, vr: int, from_step: int, out) -> int:
+        n = self._int(self.obs.ptr(), ctypes.c_int(slave), ctypes.c_uint32(vr), ctypes.c_int64(from_step),
+                      ctypes.c_size_t(min(len(out), self.n)), out, self.steps, self.times)
+        if n < 0:
+            raise RuntimeError(f"libcosim: cannot read samples of variable {vr} of slave {slave}: {_last_error()}")
+        return int(n)
+
+
+@dataclass
+class System:
+    """A libcosim execution holding the plant and the controller, ready to run."""
+
+    execution: Any
+    plant: int                          # slave indices
+    controller: int
+    plant_vr: Dict[str, int]            # variable name -> value reference, as libcosim reports them
+    controller_vr: Dict[str, int]
+    wiring: str
+    keep: List[Any] = dataclasses.field(default_factory=list)   # objects that must outlive the execution
+
+    def close(self) -> None:
+        """Destroy the execution (frees the FMU instances and unloads them)."""
+        self.keep.clear()
+        self.execution = None
+
+
+def _variables(execution, index: int) -> Dict[str, int]:
+    return {v.name.decode(): int(v.reference) for v in execution.slave_variables(index)}
+
+
+def open_ssp(path: Path) -> System:
+    """A libcosim execution of an SSP package written by ``scara-cosim export-ssp`` (or any
+    package with components named "plant" and "controller")."""
+    _require()
+    from libcosimpy.CosimExecution import CosimExecution
+
+    path = Path(path)
+    if not path.is_file():
+        raise UserError(f"SSP package {path} does not exist")
+    try:
+        execution = CosimExecution.from_ssp_file(str(path))
+    except AssertionError:
+        raise UserError(f"libcosim cannot load the SSP package {path}: {_last_error()}") from None
+    idx = {}
+    for name in (ssp.PLANT, ssp.CONTROLLER):
+        i = execution.slave_index_from_instance_name(name)
+        if i is None:
+            raise UserError(f"SSP package {path} has no component named {name!r}")
+        idx[name] = i
+    return System(execution, idx[ssp.PLANT], idx[ssp.CONTROLLER], _variables(execution, idx[ssp.PLANT]),
+                  _variables(execution, idx[ssp.CONTROLLER]), "ssp")
+
+
+def wire_by_hand(plant_fmu: Path, controller_fmu: Path, sc: Scenario) -> System:
+    """The same system as the SSP package, built with add_local_slave, connect_real_variables
+    and the start values of every scenario parameter (plant_substeps = 1 only)."""
+    _require()
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimSlave import CosimLocalSlave
+
+    if sc.experiment["plant_substeps"] != 1:
+        raise UserError(f"experiment.plant_substeps = {sc.experiment['plant_substeps']}: the hand-wired "
+                        f"libcosim system steps both FMUs with one step (libcosimc 0.11 sets no per-FMU "
+                        f"step size); use the SSP wiring, or plant_substeps = 1")
+    t = ssp.timing(sc)
+    execution = CosimExecution.from_step_size(t.base_ns)
+    keep: List[Any] = []
+    idx = {}
+    for name, path in ((ssp.PLANT, plant_fmu), (ssp.CONTROLLER, controller_fmu)):
+        slave = CosimLocalSlave(str(path), name)
+        keep.append(slave)
+        i = execution.add_local_slave(slave)
+        if i < 0:
+            raise UserError(f"libcosim cannot load the FMU {path}: {_last_error()}")
+        idx[name] = i
+    sysm = System(execution, idx[ssp.PLANT], idx[ssp.CONTROLLER], _variables(execution, idx[ssp.PLANT]),
+                  _variables(execution, idx[ssp.CONTROLLER]), "manual", keep)
+    vrs = {ssp.PLANT: sysm.plant_vr, ssp.CONTROLLER: sysm.controller_vr}
+    for a, ca, b, cb in ssp.CONNECTIONS:
+        if execution.connect_real_variables(idx[a], vrs[a][ca], idx[b], vrs[b][cb]) != 0:
+            raise RuntimeError(f"libcosim: cannot connect {a}.{ca} -> {b}.{cb}: {_last_error()}")
+    for comp, values, table in ((ssp.PLANT, sc.plant, plant_vars.TABLE),
+                                (ssp.CONTROLLER, sc.controller, controller_vars.TABLE)):
+        rows = spec.by_name(table)
+        for name, value in values.items():
+            kind, vr = rows[name].type, vrs[comp][name]
+            if kind == spec.REAL:
+                ok = execution.real_initial_value(idx[comp], vr, float(value))
+            elif kind == spec.INTEGER:
+                ok = execution.integer_initial_value(idx[comp], vr, int(value))
+            else:
+                ok = execution.boolean_initial_value(idx[comp], vr, bool(value))
+            if not ok:
+                raise RuntimeError(f"libcosim: cannot set {comp}.{name} = {value!r}: {_last_error()}")
+    return sysm
+
+
+def record(system: System, timing: ssp.Timing, Ts: float,
+           sink: Callable[[float, ctypes.Array, ctypes.Array], bool],
+           progress: Optional[Callable[[float], None]] = None, chunk: int = CHUNK) -> RunInfo:
+    """Run ``system`` to the stop time and feed ``sink(t, y, u)`` one row per plant communication
+    point (t = n Ts / plant_substeps, n = 0 .. N; the last row at n_samples Ts), with
+    y = PLANT_OUT and u = CTRL_OUT values as libcosim observed them (the controller's held
+    between its steps).  Returns how the run ended."""
+    ex = system.execution
+    m, n_steps = timing.substeps, timing.n_steps
+    h = Ts / m
+    stop = timing.n_samples * Ts
+    buf = chunk + 2
+    obs = _Samples(ex, buf)
+    last = _last_values(ex)
+    pvr = [system.plant_vr[n] for n in PLANT_OUT]
+    cvr = [system.controller_vr[n] for n in CTRL_OUT]
+    for vr in pvr:
+        obs.watch(system.plant, vr, _REAL)
+    for vr in cvr:
+        obs.watch(system.controller, vr, _REAL)
+    y = (ctypes.c_double * len(PLANT_OUT))()
+    u = (ctypes.c_double * len(CTRL_OUT))()
+    pcols = [(ctypes.c_double * buf)() for _ in pvr]
+    ccols = [(ctypes.c_double * buf)() for _ in cvr]
+    row = 0                          # next step number to hand to the sink
+
+    def deliver(upto: int):
+        """Hand steps row .. upto to the sink: (True, t) or (False, t) when it asked to stop."""
+        nonlocal row
+        t = row * h
+        while row <= upto:
+            count = min(upto - row + 1, buf)
+            for vr, col in zip(pvr, pcols):
+                n = obs.reals(system.plant, vr, row, col)
+                if n < count or obs.steps[0] != row:
+                    raise RuntimeError(f"libcosim observer: plant samples of steps {row}..{row + count - 1} "
+                                       f"missing (got {n})")
+            first = row - row % m          # the controller steps (and is observed) every m plant steps
+            need = (row + count - 1) // m - first // m + 1
+            for vr, col in zip(cvr, ccols):
+                n = obs.reals(system.controller, vr, first, col)
+                if n < need or obs.steps[0] != first:
+                    raise RuntimeError(f"libcosim observer: controller samples from step {first} "
+                                       f"missing (got {n} of {need})")
+            for j in range(count):
+                step = row + j
+                c = step // m - first // m
+                for i, col in enumerate(pcols):
+                    y[i] = col[j]
+                for i, col in enumerate(ccols):
+                    u[i] = col[c]
+                t = stop if step == n_steps else step * h
+                if not sink(t, y, u):
+                    row = step + 1
+                    return False, t
+            row += count
+        return True, t
+
+    done = 0                         # steps libcosim has taken
+    every = max(1, n_steps // 200)
+    try:
+        while done < n_steps:
+            k = min(chunk, n_steps - done)
+            if not ex.step(k):
+                msg = _last_error().strip()
+                reached = min(int(ex.status().current_time) // timing.base_ns, n_steps)
+                try:
+                    deliver(reached)         # what was observed before the failure
+                except RuntimeError:
+                    pass
+                t_fail = reached * h
+                return RunInfo(False, "fmu_error", t_fail, f"stepping failed after t = {t_fail:.6g} s: "
+                               f"libcosim: {msg}", _n_deriv(last, system), [])
+            before, done = done, done + k
+            go, t = deliver(done)
+            if not go:
+                return RunInfo(False, "stopped", t, "", _n_deriv(last, system), [])
+            if progress is not None and done // every != before // every:
+                progress(done * h)
+        return RunInfo(True, "completed", stop, "", _n_deriv(last, system), [])
+    finally:
+        del obs, last    # the execution holds its own references to the observers
+
+
+def _last_values(execution):
+    from libcosimpy.CosimObserver import CosimObserver
+    obs = CosimObserver.create_last_value()
+    execution.add_observer(obs)
+    return obs
+
+
+def _n_deriv(last, system: System) -> int:
+    try:
+        return int(last.last_integer_values(system.plant, [system.plant_vr["n_deriv"]])[0])
+    except Exception:
+        return 0
+
+
+def as_jacobi(sc: Scenario) -> Scenario:
+    """A copy of ``sc`` with master.algorithm = "jacobi": what libcosim's fixed-step algorithm does."""
+    return dataclasses.replace(sc, experiment=dict(sc.experiment), master={**sc.master, "algorithm": "jacobi"},
+                               plant=dict(sc.plant), controller=dict(sc.controller), warnings=list(sc.warnings))
+
+
+class LibcosimMaster:
+    """Co-simulates ScaraPlant and DsmcController with libcosim; the interface of master.Master
+    that runner.simulate uses.  A fresh libcosim execution is made for every run."""
+
+    def __init__(self, plant_fmu: Optional[Path] = None, controller_fmu: Optional[Path] = None,
+                 wiring: str = "ssp", echo: Optional[Callable[[str], None]] = None,
+                 log_level: str = "warning"):
+        _require()
+        if wiring not in WIRINGS:
+            raise UserError(f"libcosim wiring {wiring!r} is not one of {', '.join(WIRINGS)}")
+        paths = default_paths()
+        self.plant_path = Path(plant_fmu or paths["ScaraPlant"])
+        self.ctrl_path = Path(controller_fmu or paths["DsmcController"])
+        self.plant_file = open_fmu(self.plant_path, "ScaraPlant", plant_vars.ROWS.keys())
+        self.ctrl_file = open_fmu(self.ctrl_path, "DsmcController", controller_vars.ROWS.keys())
+        self.wiring = wiring
+        self.echo = echo if echo is not None else (lambda line: print(line, file=sys.stderr))
+        set_log_level(log_level)
+
+    @property
+    def guids(self) -> Dict[str, str]:
+        return {"ScaraPlant": self.plant_file.guid, "DsmcController": self.ctrl_file.guid}
+
+    def system(self, sc: Scenario, workdir: Path) -> System:
+        """The libcosim system for ``sc`` (the SSP package is written into ``workdir``)."""
+        if self.wiring == "manual":
+            return wire_by_hand(self.plant_path, self.ctrl_path, sc)
+        package = ssp.export(sc, Path(workdir) / f"{sc.name}.ssp",
+                             {"ScaraPlant": self.plant_path, "DsmcController": self.ctrl_path})
+        return open_ssp(package)
+
+    def run(self, sc: Scenario, sink: Callable[[float, ctypes.Array, ctypes.Array], bool],
+            progress: Optional[Callable[[float], None]] = None) -> RunInfo:
+        """Co-simulate ``sc``: ``sink(t, y, u)`` gets every plant communication point."""
+        timing = ssp.timing(sc)
+        with tempfile.TemporaryDirectory(prefix="scara_libcosim_") as tmp:
+            system = self.system(sc, Path(tmp))
+            try:
+                return record(system, timing, sc.Ts, sink, progress)
+            finally:
+                system.close()
+
+    def close(self) -> None:
+        pass
+
+    def __enter__(self) -> "LibcosimMaster":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def check(sc: Scenario) -> None:
+    """UserError when libcosim cannot run ``sc`` here (no libcosimpy, steps not in whole nanoseconds)."""
+    _require()
+    ssp.timing(sc)
+
+
+def simulate(sc: Scenario, folder: Optional[Path], plant_fmu: Path, controller_fmu: Path,
+             echo: Callable[[str], None], progress_bar: bool = False, wiring: str = "ssp") -> Dict[str, Any]:
+    """``runner.simulate`` through libcosim: the same result folder, plus ``engine`` in summary.json.
+
+    The scenario is run (and written to scenario.toml) with master.algorithm = "jacobi", which is
+    what libcosim does; a scenario asking for Gauss-Seidel with computation_delay = false gets a
+    warning, because there the two differ (the torque arrives one sample later)."""
+    from orchestrator import results, runner
+
+    check(sc)                            # refuse before anything is written
+    if sc.master["algorithm"] != "jacobi" and not sc.controller["computation_delay"]:
+        echo(f"warning: master.algorithm = {sc.master['algorithm']!r}: libcosim's fixed-step master is "
+             f"Jacobi-style, so with controller.computation_delay = false each torque reaches the plant "
+             f"one sample late (as with master.algorithm = \"jacobi\"); scenario.toml records \"jacobi\"")
+    run_sc = as_jacobi(sc)
+    with LibcosimMaster(plant_fmu, controller_fmu, wiring=wiring, echo=echo) as master:
+        summary = runner.simulate(run_sc, folder, master, progress_bar=progress_bar)
+    summary["engine"] = {"name": "libcosim", "wiring": wiring, **versions()}
+    summary["versions"] = {**summary.get("versions", {}), **versions()}
+    if folder is not None:
+        results.write_json(Path(folder) / results.SUMMARY, summary)
+    return summary

@@ -1,0 +1,371 @@
+"""SSP 1.0 export: the co-simulated system as a System Structure and Parameterization package.
+
+An ``.ssp`` file is a zip archive holding
+
+    SystemStructure.ssd          the system: two components, six connections, the
+                                 scenario's parameter values, a DefaultExperiment
+    resources/ScaraPlant.fmu     the plant FMU        (component "plant")
+    resources/DsmcController.fmu the controller FMU   (component "controller")
+
+The .ssd follows the Modelica Association's SSP 1.0 schemas (validated
+against the normative XSDs that fmpy ships in ``fmpy/ssp/schema`` before the
+file is written).  Every FMU variable is a connector of its component (with
+its kind, type and unit; units defined once in ``ssd:Units`` from the FMUs'
+own UnitDefinitions).  Each component has one ``ssd:ParameterBinding`` with an
+inline ``ssv:ParameterSet`` holding every parameter value the scenario uses,
+defaults included, so the package alone reproduces the run.
+
+Connections: plant q1, q2, qd1, qd2 -> controller q1, q2, qd1, qd2 and
+controller tau1, tau2 -> plant tau1, tau2.
+
+The SSP standard says nothing about the master algorithm; the package carries
+the Open Simulation Platform's annotations (``com.opensimulationplatform``)
+that libcosim reads: a fixed-step algorithm whose base step is the plant's
+communication step Ts / plant_substeps and, per component, a step-size hint
+(plant: Ts / plant_substeps, controller: Ts).  libcosim counts time in integer
+nanoseconds and truncates a duration read from the file, so the numbers
+written are the doubles nearest to the whole-nanosecond steps that truncate to
+them (see ``osp_seconds``).  Other tools ignore those annotations.
+
+libcosim's fixed-step algorithm is Jacobi-style (every FMU steps, then the
+outputs are passed on): with computation_delay = false the controller's torque
+reaches the plant one sample late (SPEC section 5; docs/interop.md).
+
+The archive is written whole (temporary file in the target folder, then a
+rename), with sorted entries and fixed timestamps: the same scenario and FMUs
+give the same .ssp, byte for byte.
+"""
+from __future__ import annotations
+
+import math
+import os
+import tempfile
+import zipfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Dict, Iterable, List, Optional, Sequence, Tuple
+
+from orchestrator.errors import UserError
+from orchestrator.scenario import Scenario
+
+SSD_NAME = "SystemStructure.ssd"
+PLANT, CONTROLLER = "plant", "controller"          # component (instance) names
+MODELS = {PLANT: "ScaraPlant", CONTROLLER: "DsmcController"}
+SOURCES = {PLANT: "resources/ScaraPlant.fmu", CONTROLLER: "resources/DsmcController.fmu"}
+FMU_MIME = "application/x-fmu-sharedlibrary"
+OSP_ANNOTATION = "com.opensimulationplatform"
+
+NS = {
+    "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
+    "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
+    "ssv": "http://ssp-standard.org/SSP1/SystemStructureParameterValues",
+    "osp": "http://opensimulationplatform.com/SSP/OSPAnnotations",
+}
+
+# (start element, start connector, end element, end connector)
+CONNECTIONS: Tuple[Tuple[str, str, str, str], ...] = (
+    tuple((PLANT, n, CONTROLLER, n) for n in ("q1", "q2", "qd1", "qd2"))
+    + tuple((CONTROLLER, n, PLANT, n) for n in ("tau1", "tau2"))
+)
+
+_FIXED_DATE = (2020, 1, 1, 0, 0, 0)
+_BASE_UNITS = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
+_KIND = {"parameter": "parameter", "calculatedParameter": "calculatedParameter",
+         "input": "input", "output": "output"}
+
+
+# -- time in libcosim's integer nanoseconds ----------------------------------------
+
+def nanoseconds(seconds: float) -> Optional[int]:
+    """``seconds`` as a whole number of nanoseconds (None when it is not one, to 1e-6 ns relative)."""
+    n = seconds * 1e9
+    if not math.isfinite(n) or n < 1:
+        return None
+    k = round(n)
+    return k if abs(n - k) <= 1e-6 * k else None
+
+
+def osp_seconds(ns: int) -> float:
+    """The double nearest to ``ns`` nanoseconds that libcosim reads back as exactly ``ns``.
+
+    libcosim converts a duration in seconds with a truncating cast
+    (``duration_cast<nanoseconds>``, i.e. ``int(d * 1e9)``): 0.0029 s would
+    become 2899999 ns.  The value returned is ``ns * 1e-9`` moved up by as few
+    ulps as needed (at most a few), so every tool reads practically the same
+    step and libcosim reads the exact one."""
+    d = ns / 1e9
+    while int(d * 1e9) < ns:
+        d = math.nextafter(d, math.inf)
+    return d
+
+
+@dataclass(frozen=True)
+class Timing:
+    """The steps of a scenario in libcosim's integer nanoseconds."""
+
+    base_ns: int          # plant communication step Ts / plant_substeps
+    controller_ns: int    # Ts
+    substeps: int
+    n_samples: int        # controller samples to stop_time
+
+    @property
+    def n_steps(self) -> int:
+        return self.n_samples * self.substeps
+
+    @property
+    def stop_ns(self) -> int:
+        return self.n_steps * self.base_ns
+
+
+def timing(sc: Scenario) -> Timing:
+    """The scenario's steps in whole nanoseconds; UserError when libcosim cannot run them exactly."""
+    Ts, m = sc.Ts, sc.experiment["plant_substeps"]
+    ts_ns = nanoseconds(Ts)
+    if ts_ns is None:
+        raise UserError(f"controller.Ts = {Ts!r} s is not a whole number of nanoseconds: libcosim counts "
+                        f"time in integer nanoseconds (allowed: a multiple of 1e-9 s)")
+    if ts_ns % m:
+        raise UserError(f"controller.Ts = {Ts!r} s / experiment.plant_substeps = {m} is not a whole number "
+                        f"of nanoseconds ({ts_ns} ns / {m}): libcosim counts time in integer nanoseconds "
+                        f"(allowed: plant_substeps dividing {ts_ns})")
+    return Timing(ts_ns // m, ts_ns, m, int(round(sc.experiment["stop_time"] / Ts)))
+
+
+# -- the .ssd ------------------------------------------------------------------
+
+def _fmt_real(x: float) -> str:
+    return repr(float(x))
+
+
+def _fmt_value(kind: str, value) -> str:
+    if kind == "Real":
+        return _fmt_real(value)
+    if kind == "Boolean":
+        return "true" if value else "false"
+    return str(int(value))
+
+
+def _tag(prefix: str, name: str) -> str:
+    return f"{{{NS[prefix]}}}{name}"
+
+
+def _version() -> str:
+    try:
+        from importlib.metadata import version
+        return version("scara-cosim")
+    except Exception:
+        return "0"
+
+
+def system_structure(sc: Scenario, model_descriptions: Dict[str, object],
+                     sources: Optional[Dict[str, str]] = None) -> bytes:
+    """The SystemStructure.ssd text for scenario ``sc``.
+
+    ``model_descriptions``: component name ("plant", "controller") -> fmpy
+    ModelDescription of its FMU (connectors and units are taken from them).
+    ``sources``: component name -> FMU URI relative to the .ssd (default: resources/<Model>.fmu)."""
+    from lxml import etree
+
+    sources = dict(SOURCES if sources is None else sources)
+    values = {PLANT: sc.plant, CONTROLLER: sc.controller}
+    m = sc.experiment["plant_substeps"]
+    n_samples = int(round(sc.experiment["stop_time"] / sc.Ts))
+    stop = n_samples * sc.Ts
+    ts_ns = nanoseconds(sc.Ts)
+    exact = ts_ns is not None and ts_ns % m == 0
+    base = osp_seconds(ts_ns // m) if exact else sc.Ts / m
+    hints = {PLANT: base, CONTROLLER: osp_seconds(ts_ns) if exact else sc.Ts}
+
+    E = etree.Element
+    S = etree.SubElement
+    root = E(_tag("ssd", "SystemStructureDescription"), nsmap=dict(NS))
+    root.set("version", "1.0")
+    root.set("name", sc.name)
+    if sc.experiment.get("description"):
+        root.set("description", sc.experiment["description"])
+    root.set("generationTool", f"scara-cosim {_version()}")
+
+    system = S(root, _tag("ssd", "System"), name="scara")
+    system.set("description", "Two-link SCARA arm (ScaraPlant) under discrete-time sliding mode control "
+                              "(DsmcController) sampled at Ts = controller.Ts")
+    elements = S(system, _tag("ssd", "Elements"))
+    units_used: Dict[str, object] = {}
+    for comp in (PLANT, CONTROLLER):
+        md = model_descriptions[comp]
+        if md.modelName != MODELS[comp]:
+            raise UserError(f"component {comp} needs a {MODELS[comp]} FMU, got {md.modelName!r}")
+        for u in md.unitDefinitions:
+            units_used.setdefault(u.name, u)
+        el = S(elements, _tag("ssd", "Component"), name=comp, type=FMU_MIME, source=sources[comp])
+        el.set("description", md.description or "")
+        conns = S(el, _tag("ssd", "Connectors"))
+        by_name = {}
+        for v in md.modelVariables:
+            kind = _KIND.get(v.causality)
+            if kind is None:
+                continue
+            by_name[v.name] = v
+            c = S(conns, _tag("ssd", "Connector"), name=v.name, kind=kind)
+            if v.description:
+                c.set("description", v.description)
+            t = S(c, _tag("ssc", v.type))
+            if v.type == "Real" and v.unit:
+                t.set("unit", v.unit)
+        bindings = S(el, _tag("ssd", "ParameterBindings"))
+        binding = S(bindings, _tag("ssd", "ParameterBinding"))
+        pvalues = S(binding, _tag("ssd", "ParameterValues"))
+        pset = S(pvalues, _tag("ssv", "ParameterSet"), version="1.0", name=f"{sc.name}-{comp}")
+        params = S(pset, _tag("ssv", "Parameters"))
+        set_units = set()
+        for name, value in values[comp].items():
+            v = by_name.get(name)
+            if v is None or v.causality != "parameter":
+                raise UserError(f"{comp} parameter {name!r} is not a parameter of {MODELS[comp]}.fmu: "
+                                f"rebuild the FMUs with 'scara-cosim build'")
+            p = S(params, _tag("ssv", "Parameter"), name=name)
+            t = S(p, _tag("ssv", v.type), value=_fmt_value(v.type, value))
+            if v.type == "Real" and v.unit:
+                t.set("unit", v.unit)
+                set_units.add(v.unit)
+        if set_units:
+            _units(S(pset, _tag("ssv", "Units")), [units_used[u] for u in sorted(set_units)])
+        ann = S(S(el, _tag("ssd", "Annotations")), _tag("ssc", "Annotation"), type=OSP_ANNOTATION)
+        S(ann, _tag("osp", "StepSizeHint"), value=_fmt_real(hints[comp]))
+
+    connections = S(system, _tag("ssd", "Connections"))
+    for a, ca, b, cb in CONNECTIONS:
+        S(connections, _tag("ssd", "Connection"), startElement=a, startConnector=ca,
+          endElement=b, endConnector=cb)
+
+    if units_used:
+        _units(S(root, _tag("ssd", "Units")), [units_used[n] for n in sorted(units_used)])
+
+    exp = S(root, _tag("ssd", "DefaultExperiment"), startTime="0.0", stopTime=_fmt_real(stop))
+    ann = S(S(exp, _tag("ssd", "Annotations")), _tag("ssc", "Annotation"), type=OSP_ANNOTATION)
+    alg = S(ann, _tag("osp", "Algorithm"))
+    S(alg, _tag("osp", "FixedStepAlgorithm"), baseStepSize=_fmt_real(base), numWorkerThreads="1")
+
+    etree.indent(root, space="  ")
+    return etree.tostring(root, xml_declaration=True, encoding="UTF-8", pretty_print=True)
+
+
+def _units(parent, units: Iterable[object]) -> None:
+    from lxml import etree
+
+    for u in units:
+        el = etree.SubElement(parent, _tag("ssc", "Unit"), name=u.name)
+        b = etree.SubElement(el, _tag("ssc", "BaseUnit"))
+        bu = u.baseUnit
+        if bu is None:
+            continue
+        for k in _BASE_UNITS:
+            e = getattr(bu, k, 0) or 0
+            if e:
+                b.set(k, str(int(e)))
+        if getattr(bu, "factor", 1.0) not in (None, 1.0):
+            b.set("factor", _fmt_real(bu.factor))
+        if getattr(bu, "offset", 0.0) not in (None, 0.0):
+            b.set("offset", _fmt_real(bu.offset))
+
+
+# -- validation against the SSP 1.0 schemas ------------------------------------
+
+def schema_dir() -> Path:
+    """fmpy's copy of the SSP 1.0 XML schemas (normative XSD 1.0 versions)."""
+    import fmpy.ssp
+    return Path(fmpy.ssp.__file__).resolve().parent / "schema"
+
+
+def schema_problems(ssd: bytes) -> List[str]:
+    """Schema violations of an .ssd text (empty: valid).
+
+    The SSD schema takes the inline ``ssv:ParameterSet`` elements as lax
+    wildcard content, so each is validated against the SSV schema too."""
+    from lxml import etree
+
+    folder = schema_dir()
+    root = etree.fromstring(ssd)
+    problems = []
+    for xsd, elements in (("SystemStructureDescription.xsd", [root]),
+                          ("SystemStructureParameterValues.xsd",
+                           root.iterfind(".//ssv:ParameterSet", namespaces=NS))):
+        schema = etree.XMLSchema(etree.parse(str(folder / xsd)))
+        for el in elements:
+            if not schema.validate(etree.fromstring(etree.tostring(el))):
+                problems += [f"{xsd}: line {e.line}: {e.message}" for e in schema.error_log]
+    return problems
+
+
+# -- the package ---------------------------------------------------------------
+
+def check_target(out: Path) -> Path:
+    """``out`` as a writable .ssp path; UserError otherwise."""
+    out = Path(out)
+    if out.suffix.lower() != ".ssp":
+        raise UserError(f"--out {out}: an SSP package must be a file ending in .ssp")
+    if out.is_dir():
+        raise UserError(f"--out {out} is a folder; give a file name ending in .ssp")
+    parent = out.parent if str(out.parent) else Path(".")
+    if not parent.is_dir():
+        raise UserError(f"--out {out}: the folder {parent} does not exist")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise UserError(f"--out {out}: the folder {parent} is not writable")
+    return out
+
+
+def export(sc: Scenario, out: Path, fmu_paths: Dict[str, Path]) -> Path:
+    """Write the SSP package of scenario ``sc`` to ``out`` with the FMUs at ``fmu_paths``
+    (model name -> path, e.g. ``fmu_files.default_paths()``).  Returns ``out``."""
+    from controller import variables as controller_vars
+    from orchestrator.fmu_files import open_fmu
+    from plant import variables as plant_vars
+
+    out = check_target(out)
+    required = {PLANT: plant_vars.ROWS.keys(), CONTROLLER: controller_vars.ROWS.keys()}
+    mds, blobs = {}, {}
+    for comp, model in MODELS.items():
+        fmu = open_fmu(Path(fmu_paths[model]), model, required[comp])
+        mds[comp] = fmu.model_description
+        blobs[SOURCES[comp]] = Path(fmu_paths[model]).read_bytes()
+    ssd = system_structure(sc, mds)
+    problems = schema_problems(ssd)
+    if problems:    # a bug here, not bad input
+        raise RuntimeError("the generated SystemStructure.ssd violates the SSP 1.0 schema: " + problems[0])
+    entries = {SSD_NAME: ssd, **blobs}
+    _write_zip_atomically(out, entries)
+    return out
+
+
+def _write_zip_atomically(target: Path, entries: Dict[str, bytes]) -> None:
+    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".part", dir=target.parent or ".")
+    try:
+        umask = os.umask(0)
+        os.umask(umask)
+        os.fchmod(fd, 0o666 & ~umask)
+        with os.fdopen(fd, "wb") as fh, zipfile.ZipFile(fh, "w") as zf:
+            for name in sorted(entries):
+                info = zipfile.ZipInfo(name, date_time=_FIXED_DATE)
+                # the FMUs are zip archives already
+                info.compress_type = zipfile.ZIP_STORED if name.endswith(".fmu") else zipfile.ZIP_DEFLATED
+                info.external_attr = 0o644 << 16
+                zf.writestr(info, entries[name])
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, target)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def read_parameters(ssd: bytes) -> Dict[str, Dict[str, Tuple[str, str]]]:
+    """Component -> parameter name -> (type, value text) from an .ssd (for checks and tools)."""
+    from lxml import etree
+
+    root = etree.fromstring(ssd)
+    out: Dict[str, Dict[str, Tuple[str, str]]] = {}
+    for comp in root.iterfind(".//ssd:Component", namespaces=NS):
+        params = out.setdefault(comp.get("name"), {})
+        for p in comp.iterfind(".//ssv:Parameter", namespaces=NS):
+            typed = p[0]
+            params[p.get("name")] = (etree.QName(typed).localname, typed.get("value"))
+    return out

@@ -141,3 +141,6 @@ class DsmcController(Fmi2Slave):
         if self.pending is not None and self._at_instant():
             self.held, self.pending = self.pending, None
         return True
+
+
+fmi_shell.guard_entry_points(DsmcController)

@@ -30,8 +30,12 @@ class State:
         self.slave: Any = None  # the FMU object the variables belong to (set by register)
 
 
+class Refusal(ValueError):
+    """A value or call the FMU refuses (raised by ``refuse``)."""
+
+
 def refuse(state: State, message: str) -> None:
-    """Raise ValueError(message): pythonfmu returns fmi2Fatal and logs the message.
+    """Raise Refusal(message): pythonfmu returns fmi2Fatal and logs the message.
 
     pythonfmu 0.7's C++ wrapper, when it catches the exception, releases its
     references to the slave object, the slave's class and its log queue, and
@@ -48,7 +52,38 @@ def refuse(state: State, message: str) -> None:
         for obj in (type(slave), slave, getattr(slave, "log_queue", None)):
             if obj is not None:
                 ctypes.pythonapi.Py_IncRef(ctypes.py_object(obj))
-    raise ValueError(message)
+    raise Refusal(message)
+
+
+ENTRY_POINTS = ("setup_experiment", "enter_initialization_mode", "exit_initialization_mode", "do_step",
+                "terminate", "get_real", "set_real", "get_integer", "set_integer", "get_boolean",
+                "set_boolean", "get_string", "set_string")
+
+
+def guard_entry_points(cls: type) -> type:
+    """Route every exception out of an FMI entry point of ``cls`` through ``refuse``.
+
+    Whatever goes wrong inside the FMU (a wrong value reference, a bug) then
+    reaches the host as fmi2Fatal with one logged message naming the error,
+    and with pythonfmu's extra releases balanced, so the host survives freeing
+    the instance.
+    """
+    for name in ENTRY_POINTS:
+        method = getattr(cls, name)
+
+        def call(self, *args, _method=method, _name=name):
+            try:
+                return _method(self, *args)
+            except Refusal:
+                raise
+            except KeyError as exc:
+                refuse(self.state, f"{_name}: unknown value reference or name {exc}")
+            except Exception as exc:
+                refuse(self.state, f"{_name}: {type(exc).__name__}: {exc}")
+        call.__name__ = name
+        call.__doc__ = method.__doc__
+        setattr(cls, name, call)
+    return cls
 
 
 def register(slave: Any, table: Iterable[spec.Variable], section: str, state: State,

@@ -107,3 +107,6 @@ class ScaraPlant(Fmi2Slave):
         self.t = t1
         self._update_outputs(self.integ.y, qdd, self.integ.n_eval)
         return True
+
+
+fmi_shell.guard_entry_points(ScaraPlant)

@@ -68,23 +68,43 @@ class ArmIntegrator:
         self.m1 = 1 if self.y[2] >= 0 else -1
         self.m2 = 1 if self.y[3] >= 0 else -1
         self.h = 0.0            # step size carried from call to call [s]; 0: choose one
-        self.n_eval = 0         # derivative evaluations so far
+        self.n_eval = 0         # derivative evaluations so far (see _terms)
         self.n_events = 0       # changes of friction mode (stick, slip, reversal) so far
+        self.gravity = k.g1c != 0.0 or k.g2c != 0.0
+        self._cache = None      # (state, _terms(state)) of the last evaluation
 
     # -- right-hand side ---------------------------------------------------
-    def _solve(self, y: State, u1: float, u2: float, m1: int, m2: int) -> Tuple[float, float, float, float]:
-        """(qdd1, qdd2, f1, f2): accelerations and Coulomb friction torques under the modes m."""
+    def _terms(self, y: State) -> Tuple[float, float, float, float, float]:
+        """(J11, J12, J22, w1, w2) at y: the mass matrix and every torque that is not an input [N.m].
+
+        This is the costly part of a derivative (the trigonometry); it is cached for the
+        last state it was computed at, so a new input at the same state (the next
+        communication step, the qdd output) costs only ``_combine``.  ``n_eval`` counts
+        these evaluations.
+        """
+        cache = self._cache
+        if cache is not None and cache[0] is y:
+            return cache[1]
         self.n_eval += 1
         q1, q2, v1, v2 = y
         k = self.k
         bc = k.b * math.cos(q2)
-        j11 = k.a + 2.0 * bc
-        j12 = k.d + bc
-        j22 = k.d
         h = k.b * math.sin(q2)
-        s12 = math.sin(q1 + q2)
-        r1 = u1 + h * (2.0 * v1 + v2) * v2 - k.g1c * math.sin(q1) - k.g2c * s12 - self.b1 * v1
-        r2 = u2 - h * v1 * v1 - k.g2c * s12 - self.b2 * v2
+        w1 = -h * (2.0 * v1 + v2) * v2 + self.b1 * v1
+        w2 = h * v1 * v1 + self.b2 * v2
+        if self.gravity:
+            s12 = k.g2c * math.sin(q1 + q2)
+            w1 += k.g1c * math.sin(q1) + s12
+            w2 += s12
+        terms = (k.a + 2.0 * bc, k.d + bc, k.d, w1, w2)
+        self._cache = (y, terms)
+        return terms
+
+    def _solve(self, y: State, u1: float, u2: float, m1: int, m2: int) -> Tuple[float, float, float, float]:
+        """(qdd1, qdd2, f1, f2): accelerations and Coulomb friction torques under the modes m."""
+        j11, j12, j22, w1, w2 = self._terms(y)
+        r1 = u1 - w1
+        r2 = u2 - w2
         if m1 and m2:
             f1, f2 = self.fc1 * m1, self.fc2 * m2
             r1 -= f1
@@ -178,7 +198,8 @@ class ArmIntegrator:
         n2 = q2 + h * (_B1 * v2 + _B3 * v32 + _B4 * v42 + _B5 * v52 + _B6 * v62)
         n3 = v1 + h * (_B1 * a11 + _B3 * a31 + _B4 * a41 + _B5 * a51 + _B6 * a61)
         n4 = v2 + h * (_B1 * a12 + _B3 * a32 + _B4 * a42 + _B5 * a52 + _B6 * a62)
-        a71, a72, _, _ = s((n1, n2, n3, n4), u1, u2, m1, m2)
+        y_new = (n1, n2, n3, n4)
+        a71, a72, _, _ = s(y_new, u1, u2, m1, m2)
         e1 = h * (_E1 * v1 + _E3 * v31 + _E4 * v41 + _E5 * v51 + _E6 * v61 + _E7 * n3)
         e2 = h * (_E1 * v2 + _E3 * v32 + _E4 * v42 + _E5 * v52 + _E6 * v62 + _E7 * n4)
         e3 = h * (_E1 * a11 + _E3 * a31 + _E4 * a41 + _E5 * a51 + _E6 * a61 + _E7 * a71)
@@ -188,7 +209,7 @@ class ArmIntegrator:
                                 + (e2 / (at + rt * max(abs(q2), abs(n2)))) ** 2
                                 + (e3 / (at + rt * max(abs(v1), abs(n3)))) ** 2
                                 + (e4 / (at + rt * max(abs(v2), abs(n4)))) ** 2))
-        return (n1, n2, n3, n4), err, (a71, a72)
+        return y_new, err, (a71, a72)
 
     def _crossing(self, y0: State, k0, y1: State, k1, h: float) -> float:
         """Fraction of the step [0, 1] at which the first sliding Coulomb joint's rate reaches zero."""

@@ -333,10 +333,13 @@ def test_plant_fmu_outputs_equal_the_integrator_and_dynamics(instantiate):
         x = 1.0 * math.sin(ig.y[0]) + 0.6 * math.sin(ig.y[0] + ig.y[1])
         y = -1.0 * math.cos(ig.y[0]) - 0.6 * math.cos(ig.y[0] + ig.y[1])
         assert (out["x_tip"], out["y_tip"]) == pytest.approx((x, y), abs=1e-15)
-    # n_deriv counts every evaluation; per communication step: 7 for the step (see
-    # test_integrator) + 1 for the qdd output; measured ~8; budget 11
+    # n_deriv counts every evaluation of the mass matrix and the non-input torques; per
+    # communication step: 6 for the step (the first stage and the qdd output reuse the
+    # evaluation at the end of the last step); measured ~6; budget 11
     n_deriv = plant.get1("n_deriv")
-    assert n_deriv == ig.n_eval + 1          # + the initial qdd output at exitInitializationMode
+    # the FMU's qdd output at exitInitializationMode evaluates y0, which its first step reuses;
+    # the bare integrator evaluates y0 in its first step instead: the same count
+    assert n_deriv == ig.n_eval
     assert n_deriv / n <= 11
 
 

@@ -27,7 +27,7 @@ import zipfile
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Dict, Iterable, List, Optional, Sequence, Tuple
+from typing import Callable, Dict, Iterable, List, Optional, Sequence, Tuple
 
 ROOT = Path(__file__).resolve().parent.parent
 DEFAULT_OUT = ROOT / "fmus"
@@ -117,8 +117,16 @@ def needs_build(out: Path = DEFAULT_OUT) -> bool:
     return False
 
 
-def build_all(out: Path = DEFAULT_OUT) -> List[Built]:
-    """Build both FMUs into ``out`` (written whole: temp file, then rename)."""
+# A post-processing hook: (model, archive entries) -> archive entries, applied to the
+# pythonfmu archive before the model description is completed (so the GUID covers it)
+# and before the zip is written (e.g. orchestrator.native_host.make_standalone).
+PostProcess = Callable[[str, Dict[str, bytes]], Dict[str, bytes]]
+
+
+def build_all(out: Path = DEFAULT_OUT, postprocess: Optional[PostProcess] = None) -> List[Built]:
+    """Build both FMUs into ``out`` (written whole: temp file, then rename).
+
+    ``postprocess(model, entries)`` may rewrite the archive's entries (binaries) first."""
     out = Path(out)
     try:
         out.mkdir(parents=True, exist_ok=True)
@@ -127,10 +135,10 @@ def build_all(out: Path = DEFAULT_OUT) -> List[Built]:
     if not os.access(out, os.W_OK):
         raise BuildError(f"the output folder {out} is not writable")
     bid = build_id()
-    return [_build_one(model, bid, out) for model in MODELS]
+    return [_build_one(model, bid, out, postprocess) for model in MODELS]
 
 
-def _build_one(model: str, bid: str, out: Path) -> Built:
+def _build_one(model: str, bid: str, out: Path, postprocess: Optional[PostProcess] = None) -> Built:
     from pythonfmu.builder import FmuBuilder
 
     mods = RUNTIME[model]
@@ -150,6 +158,8 @@ def _build_one(model: str, bid: str, out: Path) -> Built:
                 sys.modules.pop(name, None)
             sys.path[:] = [p for p in sys.path if p != str(stage)]
         entries = _read_zip(raw)
+    if postprocess is not None:
+        entries = postprocess(model, entries)
     md = complete_model_description(entries["modelDescription.xml"], model, entries)
     entries["modelDescription.xml"] = md
     guid = ET.fromstring(md).get("guid")
@@ -249,9 +259,10 @@ def _version() -> str:
         return "0"
 
 
-def main(out: Optional[Path] = None, quiet: bool = False) -> List[Built]:
+def main(out: Optional[Path] = None, quiet: bool = False,
+         postprocess: Optional[PostProcess] = None) -> List[Built]:
     """Build both FMUs; print where they are (unless quiet)."""
-    built = build_all(Path(out) if out else DEFAULT_OUT)
+    built = build_all(Path(out) if out else DEFAULT_OUT, postprocess)
     if not quiet:
         for b in built:
             print(f"built {b.path}  (GUID {b.guid})")

@@ -15,12 +15,26 @@ def register(sub) -> None:
                                    "The same source always gives the same FMU (GUID from the content).")
     p.add_argument("--out", type=Path, default=build.DEFAULT_OUT, metavar="DIR",
                    help=f"where to write the FMUs (default: {build.DEFAULT_OUT})")
+    p.add_argument("--standalone-host", action="store_true",
+                   help="Linux: make the FMUs loadable by hosts that are not Python (a C host, without "
+                        "LD_PRELOAD of libpython): their binaries then need this Python's libpython "
+                        "(exact version, found in its build folder, LD_LIBRARY_PATH or the system path), "
+                        "a small shim is compiled beside them. Needs a shared libpython, gcc and patchelf "
+                        "at build time. Off by default: such FMUs do not load where that libpython is "
+                        "missing. See docs/interop.md")
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
+    from orchestrator import native_host
+
+    lib = None
     try:
-        build.main(args.out)
-    except build.BuildError as exc:
+        if args.standalone_host:
+            lib = native_host.check()        # refuse before anything is built
+        build.main(args.out, postprocess=native_host.make_standalone if lib else None)
+    except (build.BuildError, native_host.NativeHostError) as exc:
         raise UserError(str(exc)) from None
+    if lib is not None:
+        print(f"standalone host: each FMU binary {native_host.describe(lib)}")
     return 0

@@ -8,8 +8,6 @@ stability_regions.png the stable region of the inside loop of the three models i
 from __future__ import annotations
 
 import functools
-import os
-import tempfile
 from pathlib import Path
 from typing import Dict, List, Optional, Sequence, Tuple
 
@@ -32,15 +30,10 @@ def _pyplot():
 
 def _save(fig, path: Path) -> Path:
     """Write the PNG whole: temp file in the same folder, then os.replace."""
+    from orchestrator.plots import _save as save_png
     path = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=".png", dir=path.parent)
-    os.close(fd)
     try:
-        fig.savefig(tmp, dpi=110)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+        save_png(fig, path)
     finally:
         _pyplot().close(fig)
     return path

@@ -10,10 +10,8 @@ arm.png       a sketch of the arm at a few instants
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 from pathlib import Path
-from typing import Dict, List
+from typing import List
 
 import numpy as np
 
@@ -56,14 +54,9 @@ def load_folder(folder: Path):
 
 
 def _save(fig, path: Path) -> None:
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=".png", dir=path.parent)
-    os.close(fd)
-    try:
+    """Write the PNG whole (temp file, then rename)."""
+    with results.atomic_path(Path(path), suffix=".png") as tmp:
         fig.savefig(tmp, dpi=110)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 def plot_folder(folder: Path) -> List[Path]:

@@ -12,7 +12,6 @@ import csv
 import datetime
 import html
 import io
-import json
 import math
 import os
 import platform
@@ -21,7 +20,6 @@ from pathlib import Path
 from typing import Any, Dict, List, Optional, Tuple
 
 from orchestrator import results, scenario, setups
-from orchestrator.errors import UserError
 
 SCENARIOS = ("thesis-fig13", "thesis-fig19", "thesis-fig25", "thesis-fig29", "thesis-fig35")
 TABLE_FIELDS = ("scenario", "setup", "Ts", "lambda", "phi", "lambda_Ts", "beta", "outcome", "max_abs_e_tail",

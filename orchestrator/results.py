@@ -13,7 +13,8 @@ import os
 import tempfile
 from collections import deque
 from pathlib import Path
-from typing import Any, Dict, Optional
+from contextlib import contextmanager
+from typing import Any, Dict, Iterator, Optional
 
 import numpy as np
 
@@ -44,20 +45,31 @@ def units() -> Dict[str, str]:
     return out
 
 
-def write_text_atomically(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` whole: temp file in the same folder, fsync, rename."""
+@contextmanager
+def atomic_path(path: Path, suffix: str = ".part") -> Iterator[Path]:
+    """A temporary path beside ``path``, renamed to ``path`` when the block ends without error.
+
+    The file is readable as the umask allows (not mkstemp's 0600); on any error
+    or interruption the temporary file is removed and ``path`` is untouched.
+    """
     path = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".part", dir=path.parent)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=suffix, dir=path.parent)
     try:
         os.fchmod(fd, 0o666 & ~_UMASK)
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
-            fh.flush()
-            os.fsync(fh.fileno())
+        os.close(fd)
+        yield Path(tmp)
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+
+
+def write_text_atomically(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` whole: temp file in the same folder, fsync, rename."""
+    with atomic_path(path) as tmp, open(tmp, "w", encoding="utf-8") as fh:
+        fh.write(text)
+        fh.flush()
+        os.fsync(fh.fileno())
 
 
 def write_json(path: Path, data: Any) -> None:

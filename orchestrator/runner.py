@@ -55,7 +55,7 @@ def simulate(sc: Scenario, folder: Optional[Path], master: Master,
         info = master.run(sc, sink, (lambda t: bar.update(t - bar.n)) if bar else None)
     except KeyboardInterrupt:
         wall = time.perf_counter() - t0
-        csv = sink.finish(complete=False)
+        sink.finish(complete=False)
         summary = _summary(sc, master, sink, None, wall, interrupted=True)
         if folder is not None:
             results.write_json(folder / results.SUMMARY, summary)
@@ -65,7 +65,7 @@ def simulate(sc: Scenario, folder: Optional[Path], master: Master,
             bar.close()
     wall = time.perf_counter() - t0
     ended_ok = info.completed or (info.stop_reason == "stopped" and sink.t_diverged is not None)
-    csv = sink.finish(complete=ended_ok)
+    sink.finish(complete=ended_ok)
     if not info.completed:
         sink.tail_of_early_stop()
     summary = _summary(sc, master, sink, info, wall)

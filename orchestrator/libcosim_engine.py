@@ -51,7 +51,10 @@ from plant import spec
 from plant import variables as plant_vars
 
 WIRINGS = ("ssp", "manual")
-CHUNK = 1024                     # steps per libcosim call between reads of the observer
+# Plant steps per libcosim call between reads of the observer: the sink sees the rows (and can
+# stop a diverging run) at most CHUNK - 1 steps after libcosim computed them.  Measured on
+# thesis-fig13 (2000 steps): 1 -> +37 % wall time, 8 -> +6 %, 64 and 1024 -> +1 %.
+CHUNK = 16
 _REAL, _INTEGER = 0, 1           # cosim_variable_type
 
 
@@ -313,9 +316,11 @@ def record(system: System, timing: ssp.Timing, Ts: float,
                 msg = _last_error().strip()
                 reached = min(int(ex.status().current_time) // timing.base_ns, n_steps)
                 try:
-                    deliver(reached)         # what was observed before the failure
+                    go, t = deliver(reached)         # what was observed before the failure
                 except RuntimeError:
-                    pass
+                    go = True
+                if not go:                           # the sink stopped the run (divergence) earlier
+                    return RunInfo(False, "stopped", t, "", _n_deriv(last, system), [])
                 t_fail = reached * h
                 return RunInfo(False, "fmu_error", t_fail, f"stepping failed after t = {t_fail:.6g} s: "
                                f"libcosim: {msg}", _n_deriv(last, system), [])

@@ -1,0 +1,51 @@
+"""Fixtures of the interop suite: the FMUs built once per module, libcosim and gcc when present.
+
+``fmu_dir`` builds ScaraPlant.fmu and DsmcController.fmu with
+``orchestrator.build.build_all`` into a temporary folder once per test module
+(never into the project's fmus/).  ``need_libcosim`` skips a test when
+libcosimpy cannot be used on this machine (it is an optional dependency,
+``pip install .[interop]``); ``c_host`` compiles tests/interop/c_host.c and
+skips only when gcc is missing.
+"""
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import pytest
+
+HERE = Path(__file__).resolve().parent
+if str(HERE) not in sys.path:
+    sys.path.insert(0, str(HERE))
+
+import interop_helpers  # noqa: E402,F401  (puts the project root on sys.path)
+from orchestrator import build  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def built(tmp_path_factory):
+    """Both FMUs built once for the module: model -> build.Built."""
+    out = tmp_path_factory.mktemp("interop_fmus")
+    return {b.model: b for b in build.build_all(out)}
+
+
+@pytest.fixture(scope="module")
+def fmu_dir(built) -> Path:
+    """The folder holding the module's ScaraPlant.fmu and DsmcController.fmu."""
+    return built["ScaraPlant"].path.parent
+
+
+@pytest.fixture
+def need_libcosim():
+    from orchestrator import libcosim_engine
+    why = libcosim_engine.available()
+    if why:
+        pytest.skip(why)
+
+
+@pytest.fixture(scope="module")
+def c_host(tmp_path_factory) -> Path:
+    """tests/interop/c_host.c compiled with gcc (skipped when gcc is missing)."""
+    if interop_helpers.gcc() is None:
+        pytest.skip("gcc is not installed: the plain C FMI host cannot be compiled")
+    return interop_helpers.compile_c_host(tmp_path_factory.mktemp("c_host"))

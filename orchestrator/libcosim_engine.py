@@ -30,6 +30,11 @@ controller columns hold the controller outputs that libcosim passed to the
 plant at that point (what our Jacobi master records).  FMU log messages go to
 libcosim's own log (stderr, warnings and above); summary.json's fmu_log is
 empty.
+
+libcosim 0.11.2 aborts the process (std::terminate) when an FMU returns
+fmi2Fatal from fmi2ExitInitializationMode, i.e. refuses a parameter value:
+every value is checked with the FMUs' own rules before libcosim sees it (the
+scenario's by scenario.load, an SSP package's by ``check_package``).
 """
 from __future__ import annotations
 
@@ -182,15 +187,56 @@ def _variables(execution, index: int) -> Dict[str, int]:
     return {v.name.decode(): int(v.reference) for v in execution.slave_variables(index)}
 
 
+def check_package(path: Path) -> None:
+    """UserError unless the parameter values in the SSP package at ``path`` are ones our FMUs accept.
+
+    libcosim 0.11.2 runs fmi2ExitInitializationMode on a worker thread without catching
+    the error: an FMU that refuses its parameters there (fmi2Fatal) makes libcosim call
+    std::terminate, which aborts the whole process.  Checking the values first (the FMUs'
+    own checks, from plant/variables.py and controller/variables.py) keeps that from
+    happening for a package whose .ssd was edited by hand."""
+    import zipfile
+
+    try:
+        with zipfile.ZipFile(path) as zf:
+            text = zf.read(ssp.SSD_NAME)
+    except (zipfile.BadZipFile, KeyError, OSError) as exc:
+        raise UserError(f"SSP package {path} is not an SSP archive with a {ssp.SSD_NAME} ({exc})") from None
+    try:
+        params = ssp.read_parameters(text)
+    except Exception as exc:  # lxml.etree.XMLSyntaxError
+        raise UserError(f"SSP package {path}: {ssp.SSD_NAME} is not valid XML ({exc})") from None
+    for comp, table in ((ssp.PLANT, plant_vars), (ssp.CONTROLLER, controller_vars)):
+        values = spec.defaults(table.TABLE)
+        for name, (kind, text_value) in params.get(comp, {}).items():
+            row = table.ROWS.get(name)
+            if row is None or row.causality != spec.PARAMETER:
+                raise UserError(f"SSP package {path}: {comp} has no parameter {name!r}")
+            try:
+                value = (float(text_value) if kind == "Real" else int(text_value) if kind == "Integer"
+                         else {"true": True, "1": True, "false": False, "0": False}[text_value.strip()])
+            except (ValueError, KeyError):
+                raise UserError(f"SSP package {path}: {comp}.{name} = {text_value!r} is not a {kind} value") from None
+            msg = spec.problem(comp, row, value)
+            if msg:
+                raise UserError(f"SSP package {path}: {msg}")
+            values[name] = value
+        errors, _ = table.validate(values)
+        if errors:
+            raise UserError(f"SSP package {path}: {errors[0]}")
+
+
 def open_ssp(path: Path) -> System:
     """A libcosim execution of an SSP package written by ``scara-cosim export-ssp`` (or any
-    package with components named "plant" and "controller")."""
+    package with components named "plant" and "controller"); its parameter values are
+    checked first (``check_package``)."""
     _require()
     from libcosimpy.CosimExecution import CosimExecution
 
     path = Path(path)
     if not path.is_file():
         raise UserError(f"SSP package {path} does not exist")
+    check_package(path)
     try:
         execution = CosimExecution.from_ssp_file(str(path))
     except AssertionError:

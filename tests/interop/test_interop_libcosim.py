@@ -254,3 +254,37 @@ def test_package_used_by_the_engine_is_the_exported_one(fmu_dir, tmp_path):
     assert made.read_bytes() == again.read_bytes()
     with zipfile.ZipFile(made) as zf:
         assert ssp.schema_problems(zf.read(ssp.SSD_NAME)) == []
+
+
+@pytest.mark.parametrize("comp, name, value, rename, message", [
+    ("plant", "M1", "-1.0", None, "plant.M1 = -1.0 is outside [0, inf)"),
+    ("controller", "alpha", "2.5", None, "controller.alpha = 2.5 is outside (0, 2)"),
+    ("plant", "integrator", "7", None, "plant.integrator = 7 is not one of {0, 1}"),
+    ("controller", "computation_delay", "maybe", None, "controller.computation_delay = 'maybe' is not a Boolean"),
+    ("plant", "J1", None, "J9", "plant has no parameter 'J9'"),
+])
+def test_a_hand_edited_package_is_checked_before_libcosim_sees_it(fmu_dir, tmp_path, comp, name, value,
+                                                                    rename, message):
+    """libcosim 0.11.2 aborts the process (std::terminate) when an FMU refuses its parameters in
+    fmi2ExitInitializationMode, so open_ssp checks the package's values first."""
+    from lxml import etree
+
+    good = ssp.export(load(), tmp_path / "good.ssp", default_paths(fmu_dir))
+    bad = tmp_path / "bad.ssp"
+    with zipfile.ZipFile(good) as zin, zipfile.ZipFile(bad, "w") as zout:
+        for entry in zin.namelist():
+            data = zin.read(entry)
+            if entry == ssp.SSD_NAME:
+                root = etree.fromstring(data)
+                (param,) = root.xpath(f".//ssd:Component[@name='{comp}']//ssv:Parameter[@name='{name}']",
+                                      namespaces=ssp.NS)
+                if value is not None:
+                    param[0].set("value", value)
+                if rename is not None:
+                    param.set("name", rename)
+                data = etree.tostring(root)
+            zout.writestr(entry, data)
+    with pytest.raises(UserError) as exc:
+        libcosim_engine.open_ssp(bad)
+    assert message in str(exc.value) and str(bad) in str(exc.value)
+    libcosim_engine.open_ssp(good).close()          # the unedited package passes the same check

@@ -48,6 +48,7 @@ from typing import Any, Callable, Dict, List, Optional
 
 from controller import variables as controller_vars
 from orchestrator import ssp
+from orchestrator.classify import Q_BOUND, S_BOUND
 from orchestrator.errors import UserError
 from orchestrator.fmu_files import default_paths, open_fmu
 from orchestrator.master import CTRL_OUT, PLANT_OUT, RunInfo
@@ -56,10 +57,14 @@ from plant import spec
 from plant import variables as plant_vars
 
 WIRINGS = ("ssp", "manual")
-# Plant steps per libcosim call between reads of the observer: the sink sees the rows (and can
-# stop a diverging run) at most CHUNK - 1 steps after libcosim computed them.  Measured on
-# thesis-fig13 (2000 steps): 1 -> +37 % wall time, 8 -> +6 %, 64 and 1024 -> +1 %.
+# Plant steps per libcosim call between reads of the observer.  Measured on thesis-fig13
+# (2000 steps): 1 -> +37 % wall time, 8 -> +6 %, 64 and 1024 -> +1 % against one call.
+# The sink sees the rows (and can stop a diverging run) only after the call, and a diverging
+# plant gets expensive to integrate, so once a row of the last call came within NEAR of a
+# divergence bound (classify.Q_BOUND, S_BOUND) the engine steps one plant step at a time: it
+# then stops after the same step as the fmpy master (thesis-fig25: 5.2 s -> 0.6 s wall).
 CHUNK = 16
+NEAR = 0.1
 _REAL, _INTEGER = 0, 1           # cosim_variable_type
 
 
@@ -320,10 +325,12 @@ def record(system: System, timing: ssp.Timing, Ts: float,
     pcols = [(ctypes.c_double * buf)() for _ in pvr]
     ccols = [(ctypes.c_double * buf)() for _ in cvr]
     row = 0                          # next step number to hand to the sink
+    near = 0.0                       # largest |q| / Q_BOUND, |s| / S_BOUND of the rows last delivered
 
     def deliver(upto: int):
         """Hand steps row .. upto to the sink: (True, t) or (False, t) when it asked to stop."""
-        nonlocal row
+        nonlocal row, near
+        near = 0.0
         t = row * h
         while row <= upto:
             count = min(upto - row + 1, buf)
@@ -339,6 +346,10 @@ def record(system: System, timing: ssp.Timing, Ts: float,
                 if n < need or obs.steps[0] != first:
                     raise RuntimeError(f"libcosim observer: controller samples from step {first} "
                                        f"missing (got {n} of {need})")
+            near = max(near, max(abs(v) for v in pcols[0][:count]) / Q_BOUND,
+                       max(abs(v) for v in pcols[1][:count]) / Q_BOUND,
+                       max(abs(v) for v in ccols[2][:need]) / S_BOUND,
+                       max(abs(v) for v in ccols[3][:need]) / S_BOUND)
             for j in range(count):
                 step = row + j
                 c = step // m - first // m
@@ -357,7 +368,7 @@ def record(system: System, timing: ssp.Timing, Ts: float,
     every = max(1, n_steps // 200)
     try:
         while done < n_steps:
-            k = min(chunk, n_steps - done)
+            k = min(chunk if near < NEAR else 1, n_steps - done)
             if not ex.step(k):
                 msg = _last_error().strip()
                 reached = min(int(ex.status().current_time) // timing.base_ns, n_steps)

@@ -154,7 +154,8 @@ def test_divergence_stops_the_run_like_ours(fmu_dir, tmp_path):
                          "--fmus", str(fmu_dir), "--out", str(out), "--no-plots", "--quiet"])
         assert code == 0
         summaries[engine] = json.loads((out / results.SUMMARY).read_text())
-    for key in ("outcome", "stop_reason", "t_diverged", "rows", "complete"):
+    # the same rows, and no plant step more than ours (the same number of derivative evaluations)
+    for key in ("outcome", "stop_reason", "t_diverged", "rows", "complete", "plant_derivative_evaluations"):
         assert summaries["libcosim"][key] == summaries["fmpy"][key], key
     assert summaries["libcosim"]["stop_reason"] == "diverged"
 

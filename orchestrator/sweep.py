@@ -130,6 +130,15 @@ def _init_worker(plant_fmu: str, ctrl_fmu: str, reuse: bool) -> None:
     _WORKER.update(plant=plant_fmu, ctrl=ctrl_fmu, reuse=reuse, master=None)
 
 
+def _init_pool_worker(plant_fmu: str, ctrl_fmu: str, reuse: bool) -> None:
+    """Local pool worker: Ctrl-C (SIGINT to the whole process group) is the parent's to handle.
+
+    Otherwise every worker dies with its own KeyboardInterrupt traceback on stderr."""
+    import signal
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    _init_worker(plant_fmu, ctrl_fmu, reuse)
+
+
 def _master():
     from orchestrator.master import Master
     if _WORKER.get("master") is None or not _WORKER.get("reuse", True):
@@ -312,7 +321,7 @@ def run_local(base, cells: List[Dict[str, Any]], fmus: Tuple[str, str], workers:
             cell = suspects.popleft()
             _run_isolated(base, cell, fmus, reuse, attempts, on_row)
             continue
-        pool = ProcessPoolExecutor(max_workers=workers, initializer=_init_worker,
+        pool = ProcessPoolExecutor(max_workers=workers, initializer=_init_pool_worker,
                                    initargs=(fmus[0], fmus[1], reuse))
         inflight: Dict[Any, Dict[str, Any]] = {}
         try:
@@ -343,7 +352,7 @@ def run_local(base, cells: List[Dict[str, Any]], fmus: Tuple[str, str], workers:
 
 def _run_isolated(base, cell, fmus, reuse, attempts, on_row) -> None:
     """Retry one cell alone in a fresh worker: its own death then marks it failed."""
-    pool = ProcessPoolExecutor(max_workers=1, initializer=_init_worker, initargs=(fmus[0], fmus[1], reuse))
+    pool = ProcessPoolExecutor(max_workers=1, initializer=_init_pool_worker, initargs=(fmus[0], fmus[1], reuse))
     try:
         row = pool.submit(run_cell, base, cell).result()
         row["attempts"] = attempts.get(cell["id"], 0) + 1

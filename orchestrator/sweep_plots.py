@@ -76,7 +76,9 @@ def plot_map(folder: Path) -> Path:
         grid = codes
     ax.pcolormesh(_edges(x, axes[0]["log"]), _edges(y, len(axes) > 1 and axes[1]["log"]), grid.T,
                   cmap=cmap, vmin=-0.5, vmax=3.5, shading="flat")
-    fine_x = _fine(x, axes[0]["log"])
+    # 1-D: the boundary is drawn as vertical lines, so resolve it finely (a 60-point grid put
+    # the lines up to 1/60 of the axis past the analytic limit)
+    fine_x = _fine(x, axes[0]["log"], 60 if len(axes) > 1 else 4001)
     fine_y = _fine(y, len(axes) > 1 and axes[1]["log"]) if len(axes) > 1 else None
     mesh = np.meshgrid(fine_x, fine_y, indexing="ij") if fine_y is not None else [fine_x[:, None]]
     pred = _predicted(model, meta["scenario"], axes, mesh)
@@ -86,8 +88,13 @@ def plot_map(folder: Path) -> Path:
                        linestyles=["--", "-"], linewidths=1.5)
         else:
             p = pred[:, 0]
-            for xb in fine_x[1:][np.diff(p) != 0]:
-                ax.axvline(xb, color="k", ls="--", lw=1.5)
+            lo, hi = np.fmin(p[:-1], p[1:]), np.fmax(p[:-1], p[1:])
+            mid = np.sqrt(fine_x[:-1] * fine_x[1:]) if axes[0]["log"] else (fine_x[:-1] + fine_x[1:]) / 2
+            # the same levels and styles as the 2-D contours: 0.5 converged | not (dashed),
+            # 1.5 chattering | diverged (solid); NaN (outside the models' range) crosses neither
+            for level, ls in ((0.5, "--"), (1.5, "-")):
+                for xb in mid[(lo < level) & (level < hi)]:
+                    ax.axvline(xb, color="k", ls=ls, lw=1.5)
     for name in reproduce.SCENARIOS:
         try:
             sc = scenario.load(name)

@@ -48,6 +48,9 @@ def register(sub) -> None:
     g.add_argument("--scheduler", metavar="ADDRESS", help="run on the Dask cluster at ADDRESS (tcp://HOST:PORT)")
     p.add_argument("--out", type=Path, metavar="DIR", help="sweep folder")
     p.add_argument("--resume", action="store_true", help="complete an interrupted sweep in DIR")
+    p.add_argument("--fmus", type=Path, metavar="DIR",
+                   help="folder with ScaraPlant.fmu and DsmcController.fmu (default: fmus/, built when "
+                        "missing or stale)")
     p.add_argument("--no-reuse", action="store_true",
                    help="re-instantiate the FMUs for every cell (slower; for benchmarks)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -76,11 +79,14 @@ def run(args: argparse.Namespace) -> int:
     for cell in (sweep.make_cells(axes)[0], sweep.make_cells(axes)[-1]):
         scenario.resolve(sweep.cell_data(base.as_dict(), cell["values"]))
     out = args.out or Path("results") / f"sweep-{base.name}-{args.setup}"
-    paths = default_paths(ensure_fmus(None, args.quiet))
+    paths = default_paths(ensure_fmus(args.fmus, args.quiet))
+    for path in paths.values():
+        if not path.is_file():
+            raise UserError(f"FMU {path} does not exist (run 'scara-cosim build')")
     try:
         sw = sweep.sweep(out, axes, base, args.setup, (str(paths["ScaraPlant"]), str(paths["DsmcController"])),
                          workers=args.workers, scheduler=args.scheduler, resume=args.resume,
-                         progress=not args.quiet)
+                         progress=not args.quiet, reuse=not args.no_reuse)
     except KeyboardInterrupt:
         print(f"scara-cosim sweep: interrupted; every finished cell is in {out}/sweep.csv: "
               f"complete it with the same command and --resume", file=sys.stderr)

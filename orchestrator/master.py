@@ -16,11 +16,21 @@ controller's first two outputs are the plant's torques: they share memory).
 
 An FMU call that fails (Discard, Error, Fatal) stops the run with the FMU's
 logged message and the time reached; such a run is never reported complete.
+
+Ctrl-C: while the FMUs are called, SIGINT only sets a flag (``deferred_interrupts``);
+the loop looks at it before every plant step and raises KeyboardInterrupt there,
+between FMU calls.  pythonfmu runs the FMUs' Python code in this interpreter, so a
+KeyboardInterrupt raised wherever the main thread happens to be lands, most of the
+time, inside an FMU call, where pythonfmu catches it and reports fmi2Fatal: the run
+ended as a failed co-simulation instead of an interrupted one.
 """
 from __future__ import annotations
 
+import contextlib
 import ctypes
+import signal
 import sys
+import threading
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Dict, List, Optional
@@ -62,6 +72,41 @@ class RunInfo:
 
 
 _ABANDONED: List["_Slave"] = []     # instances that reported fmi2Fatal (see _Slave.abandon)
+
+_SIGINT = [False]                   # a Ctrl-C arrived while interrupts were deferred
+
+
+def note_sigint(signum=None, frame=None) -> None:
+    """SIGINT handler: remember the interrupt; the master raises it at its next safe point."""
+    _SIGINT[0] = True
+
+
+def interrupt_pending() -> bool:
+    """True while a Ctrl-C noted by ``note_sigint`` has not been raised yet."""
+    return _SIGINT[0]
+
+
+@contextlib.contextmanager
+def deferred_interrupts():
+    """Within the block, Ctrl-C sets a flag instead of raising KeyboardInterrupt; the master's
+    loop raises it between FMU calls, and the end of the block raises it if it is still pending.
+
+    Only the main thread's default handler is replaced.  A process that handles SIGINT
+    itself keeps its handler: a pool worker that ignores it, one that installed
+    ``note_sigint`` for good (its flag then stays set), an enclosing block."""
+    if (threading.current_thread() is not threading.main_thread()
+            or signal.getsignal(signal.SIGINT) is not signal.default_int_handler):
+        yield
+        return
+    _SIGINT[0] = False
+    previous = signal.signal(signal.SIGINT, note_sigint)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+        pending, _SIGINT[0] = _SIGINT[0], False
+    if pending:
+        raise KeyboardInterrupt
 
 
 class _Slave:
@@ -224,15 +269,16 @@ class Master:
     def run(self, sc: Scenario, sink: Callable[[float, ctypes.Array, ctypes.Array], bool],
             progress: Optional[Callable[[float], None]] = None) -> RunInfo:
         """Co-simulate ``sc``; ``sink(t, y, u)`` gets every plant communication point and returns
-        False to stop (e.g. divergence).  ``progress(t)`` is called about 200 times per run."""
-        self._fresh_instances()
-        plant, ctrl = self.plant, self.ctrl
-        try:
-            return self._run(sc, plant, ctrl, sink, progress)
-        except KeyboardInterrupt:
-            # the FMUs may be mid-call: never reuse them
-            self.close()
-            raise
+        False to stop (e.g. divergence).  ``progress(t)`` is called about 200 times per run.
+        Ctrl-C raises KeyboardInterrupt between FMU calls (``deferred_interrupts``)."""
+        with deferred_interrupts():
+            try:
+                self._fresh_instances()
+                return self._run(sc, self.plant, self.ctrl, sink, progress)
+            except KeyboardInterrupt:
+                # without a deferring handler (not the main thread) the FMUs may be mid-call
+                self.close()
+                raise
 
     def _run(self, sc, plant: _Slave, ctrl: _Slave, sink, progress) -> RunInfo:
         Ts = sc.Ts
@@ -257,6 +303,7 @@ class Master:
             npo, nco = len(PLANT_OUT), len(CTRL_OUT)
             jacobi = sc.master["algorithm"] == "jacobi"
             every = max(1, n_samples // 200)
+            interrupted = _SIGINT
             get_p(cp, vpo, npo, y)
             for k in range(n_samples):
                 t = k * Ts
@@ -271,6 +318,8 @@ class Master:
                 for j in range(m):
                     n = k * m + j
                     tj = n * h
+                    if interrupted[0]:
+                        raise KeyboardInterrupt
                     if not sink(tj, y, u):
                         return self._ended(False, "stopped", tj, "")
                     step_p(cp, tj, (n + 1) * h - tj, 1)

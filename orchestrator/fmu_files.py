@@ -74,13 +74,37 @@ def _extract_cached(path: Path, name: str) -> Path:
     return target
 
 
+def _archive_problem(path: Path, md) -> Optional[str]:
+    """What the archive lacks to be loaded here, or None.
+
+    Checked before anything is loaded: pythonfmu's binary crashes the host process
+    (segmentation fault in fmi2Instantiate) when the module named in
+    resources/slavemodule.txt is missing."""
+    from fmpy import platform, sharedLibraryExtension
+    binary = f"binaries/{platform}/{md.coSimulation.modelIdentifier}{sharedLibraryExtension}"
+    try:
+        with zipfile.ZipFile(path) as zf:
+            names = set(zf.namelist())
+            if binary not in names:
+                return f"it has no binary for this platform ({binary})"
+            if "resources/slavemodule.txt" not in names:
+                return "resources/slavemodule.txt (where pythonfmu finds the FMU class) is missing"
+            module = zf.read("resources/slavemodule.txt").decode("utf-8", "replace").strip()
+    except (zipfile.BadZipFile, OSError) as exc:
+        return f"the archive cannot be read ({exc})"
+    if f"resources/{module}.py" not in names:
+        return f"resources/{module}.py (the FMU class named in resources/slavemodule.txt) is missing"
+    return None
+
+
 def open_fmu(path: Path, model: str, required: Iterable[str]) -> FmuFile:
     """Read and extract the FMU at ``path``, checking that it is the ``model`` FMU with ``required`` variables."""
     from fmpy import read_model_description
 
     path = Path(path)
     if not path.is_file():
-        raise UserError(f"FMU {path} does not exist (run 'scara-cosim build')")
+        what = "is not a file" if path.exists() else "does not exist"
+        raise UserError(f"FMU {path} {what} (run 'scara-cosim build')")
     try:
         md = read_model_description(str(path))
     except zipfile.BadZipFile:
@@ -98,6 +122,9 @@ def open_fmu(path: Path, model: str, required: Iterable[str]) -> FmuFile:
     if missing:
         raise UserError(f"FMU {path} lacks the variables {', '.join(missing)}: it is not a {model} "
                         f"FMU of this version; rebuild it with 'scara-cosim build'")
+    problem = _archive_problem(path, md)
+    if problem:
+        raise UserError(f"FMU {path} is incomplete: {problem}; rebuild it with 'scara-cosim build'")
     try:
         unzipdir = _extract_cached(path, model)
     except (zipfile.BadZipFile, OSError) as exc:

@@ -36,6 +36,7 @@ from pathlib import Path
 from typing import Callable, Dict, List, Optional
 
 from controller import variables as controller_vars
+from orchestrator.errors import UserError
 from orchestrator.fmu_files import FmuFile, default_paths, open_fmu
 from orchestrator.scenario import Scenario
 from plant import spec
@@ -117,11 +118,17 @@ class _Slave:
                                fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
         from fmpy.fmi1 import calloc, free
 
-        self.fmu, self.name, self.echo = fmu, name, echo
+        self.fmu, self.name = fmu, name
+        self.echo = None          # what fmi2Instantiate logs goes into the error below, if it fails
         self.messages: List[str] = []
-        self.slave = FMU2Slave(guid=fmu.guid, unzipDirectory=str(fmu.unzipdir),
-                               modelIdentifier=fmu.model_description.coSimulation.modelIdentifier,
-                               instanceName=name)
+        self.alive = False
+        try:
+            self.slave = FMU2Slave(guid=fmu.guid, unzipDirectory=str(fmu.unzipdir),
+                                   modelIdentifier=fmu.model_description.coSimulation.modelIdentifier,
+                                   instanceName=name)
+        except Exception as exc:         # fmpy: the shared library is missing or cannot be loaded
+            raise UserError(f"FMU {fmu.path} cannot be loaded: {_one_line(str(exc))}; "
+                            f"rebuild it with 'scara-cosim build'") from None
         cb = fmi2CallbackFunctions()
         cb.logger = fmi2CallbackLoggerTYPE(self._log)
         cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
@@ -132,8 +139,14 @@ class _Slave:
         # proxy calls a freed callback (a crash).  pythonfmu passes each message as
         # the format string itself with no arguments, so it arrives verbatim here.
         self._callbacks = cb      # keep alive as long as the instance
-        self.slave.instantiate(loggingOn=True, callbacks=cb)
+        try:
+            self.slave.instantiate(loggingOn=True, callbacks=cb)
+        except Exception as exc:         # fmi2Instantiate returned NULL (e.g. the FMU class fails to import)
+            why = " ".join(_one_line(m) for m in self.messages) or str(exc)
+            raise UserError(f"FMU {fmu.path} cannot be instantiated: {why}; "
+                            f"rebuild it with 'scara-cosim build'") from None
         self.alive = True
+        self.echo = echo
 
     def _log(self, env, instance, status, category, message) -> None:
         text = message.decode("utf-8", "replace") if message else ""
@@ -181,6 +194,10 @@ class _Slave:
             self.slave.freeInstance()
         except Exception:
             pass
+
+
+def _one_line(text: str) -> str:
+    return " ".join(text.split())
 
 
 def _checked(slave, name: str) -> Callable:
@@ -231,6 +248,14 @@ class Master:
         self.vr_ctrl_in = _vrs(self.ctrl_file, CTRL_IN)
         self.vr_ctrl_out = _vrs(self.ctrl_file, CTRL_OUT)
         self.vr_nderiv = (ctypes.c_uint * 1)(self.plant_file.vr("n_deriv"))
+        # instantiate now, so that an FMU that cannot be loaded is refused before a run writes anything
+        with deferred_interrupts():
+            try:
+                self._fresh_instances()
+            except BaseException:
+                self.close()
+                raise
+        self._used = False
 
     @property
     def guids(self) -> Dict[str, str]:

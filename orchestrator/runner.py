@@ -10,7 +10,7 @@ from typing import Any, Dict, Optional
 
 from orchestrator import classify, results
 from orchestrator.errors import UserError
-from orchestrator.master import Master, RunInfo
+from orchestrator.master import Master, RunInfo, deferred_interrupts
 from orchestrator.scenario import Scenario
 
 
@@ -39,12 +39,24 @@ def prepare_folder(folder: Path) -> Path:
 
 def simulate(sc: Scenario, folder: Optional[Path], master: Master,
              progress_bar: bool = False) -> Dict[str, Any]:
-    """Co-simulate ``sc`` with ``master``; write the result folder (unless None); return the summary."""
+    """Co-simulate ``sc`` with ``master``; write the result folder (unless None); return the summary.
+
+    Ctrl-C stops the run between FMU calls and leaves result.partial.csv and a summary
+    with ``"complete": false`` (a Ctrl-C while the finished result is written takes
+    effect once it is whole).  Any other failure on the way (a full disk, a bug) leaves
+    no result file, no summary and no stream behind."""
+    with deferred_interrupts():
+        return _simulate(sc, folder, master, progress_bar)
+
+
+def _simulate(sc: Scenario, folder: Optional[Path], master: Master, progress_bar: bool) -> Dict[str, Any]:
+    from orchestrator.plots import FIGURES
     if folder is not None:
         folder = prepare_folder(folder)
         results.write_text_atomically(folder / results.SCENARIO, sc.to_toml())
         results.write_json(folder / results.UNITS, results.units())
-        for stale in (results.SUMMARY, results.RESULT, results.PARTIAL):
+        # an older run's files, figures included, must not stand beside this run's
+        for stale in (results.SUMMARY, results.RESULT, results.PARTIAL) + FIGURES:
             (folder / stale).unlink(missing_ok=True)
     stop = sc.experiment["stop_time"]
     sink = results.ResultSink(folder, stop)
@@ -55,23 +67,44 @@ def simulate(sc: Scenario, folder: Optional[Path], master: Master,
         info = master.run(sc, sink, (lambda t: bar.update(t - bar.n)) if bar else None)
     except KeyboardInterrupt:
         wall = time.perf_counter() - t0
-        sink.finish(complete=False)
-        summary = _summary(sc, master, sink, None, wall, interrupted=True)
-        if folder is not None:
-            results.write_json(folder / results.SUMMARY, summary)
+        try:
+            sink.finish(complete=False)
+            summary = _summary(sc, master, sink, None, wall, interrupted=True)
+            if folder is not None:
+                results.write_json(folder / results.SUMMARY, summary)
+        except Exception:
+            _discard(folder, sink)
+        raise
+    except BaseException:
+        _discard(folder, sink)
         raise
     finally:
         if bar is not None:
             bar.close()
-    wall = time.perf_counter() - t0
-    ended_ok = info.completed or (info.stop_reason == "stopped" and sink.t_diverged is not None)
-    sink.finish(complete=ended_ok)
-    if not info.completed:
-        sink.tail_of_early_stop()
-    summary = _summary(sc, master, sink, info, wall)
-    if folder is not None:
-        results.write_json(folder / results.SUMMARY, summary)
+    try:
+        wall = time.perf_counter() - t0
+        ended_ok = info.completed or (info.stop_reason == "stopped" and sink.t_diverged is not None)
+        sink.finish(complete=ended_ok)
+        if not info.completed:
+            sink.tail_of_early_stop()
+        summary = _summary(sc, master, sink, info, wall)
+        if folder is not None:
+            results.write_json(folder / results.SUMMARY, summary)
+    except BaseException:
+        _discard(folder, sink)
+        raise
     return summary
+
+
+def _discard(folder: Optional[Path], sink: results.ResultSink) -> None:
+    """After a failure that is not the run's own: no stream, no result file, no summary of this run."""
+    sink.discard()
+    if folder is not None:
+        for name in (results.SUMMARY, results.RESULT, results.PARTIAL):
+            try:
+                (folder / name).unlink(missing_ok=True)
+            except OSError:
+                pass
 
 
 def _progress(stop: float, name: str):

@@ -3,14 +3,19 @@
 Each subcommand lives in its own module, which provides ``register(subparsers)``
 (adds its parser and sets ``func``).  Exit codes: 0 success, 1 an internal
 fault or a run that failed, 2 bad input (one line on stderr, no traceback),
-130 interrupted.
+130 interrupted.  Every error is one line on stderr, ``scara-cosim CMD: error: ...``:
+argparse's too (without its usage block), an output that cannot be written (a
+full disk, a read-only folder: exit 2), and an internal fault (exit 1; its
+traceback only with SCARA_COSIM_TRACEBACK=1).
 """
 from __future__ import annotations
 
 import argparse
+import errno
 import importlib
 import os
 import sys
+import traceback
 from typing import List, Optional
 
 from orchestrator.errors import UserError
@@ -39,10 +44,26 @@ examples:
 """
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse whose errors are one line (no usage block); subcommand parsers inherit it."""
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: error: {message} (see '{self.prog} --help')\n")
+
+
+# an output that cannot be written: the user's to fix (exit 2), with a hint
+_WRITE_ERRORS = {errno.ENOSPC: "free some space or choose another output folder",
+                 errno.EDQUOT: "free some space or choose another output folder",
+                 errno.EFBIG: "choose another output folder",
+                 errno.EROFS: "choose a writable output folder",
+                 errno.EACCES: "choose a writable output folder",
+                 errno.EPERM: "choose a writable output folder"}
+
+
 def make_parser() -> argparse.ArgumentParser:
     """The full parser, every subcommand registered."""
-    parser = argparse.ArgumentParser(prog="scara-cosim", description=DESCRIPTION,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = _Parser(prog="scara-cosim", description=DESCRIPTION,
+                     formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
     for name, module in COMMANDS.items():
@@ -69,7 +90,26 @@ def main(argv: Optional[List[str]] = None) -> int:
         except OSError:
             pass
         return 0
+    except OSError as exc:
+        if exc.errno not in _WRITE_ERRORS:
+            return _internal_error(args.command, exc)
+        where = f" {exc.filename}" if exc.filename else ""
+        print(f"scara-cosim {args.command}: error: cannot write{where}: {exc.strerror}; "
+              f"{_WRITE_ERRORS[exc.errno]}", file=sys.stderr)
+        return 2
+    except Exception as exc:
+        return _internal_error(args.command, exc)
     return int(code or 0)
+
+
+def _internal_error(command: str, exc: BaseException) -> int:
+    """An exception nobody expected: one line naming it (exit 1); the traceback on request."""
+    if os.environ.get("SCARA_COSIM_TRACEBACK"):
+        traceback.print_exc()
+    text = " ".join(str(exc).split())[:500] or "(no message)"
+    print(f"scara-cosim {command}: internal error: {type(exc).__name__}: {text} (a bug: please report "
+          f"it; SCARA_COSIM_TRACEBACK=1 prints where it happened)", file=sys.stderr)
+    return 1
 
 
 if __name__ == "__main__":

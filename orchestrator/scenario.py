@@ -99,7 +99,19 @@ def _allowed_keys(section: str) -> List[str]:
     return [v.name for v in FMU_TABLES[section].TABLE if v.causality == spec.PARAMETER]
 
 
+def _refuse_huge_int(section: str, key: str, value: Any, allowed: str) -> None:
+    """An integer too large for a double (TOML allows any size) is refused like a non-finite number."""
+    if isinstance(value, int) and not isinstance(value, bool):
+        try:
+            float(value)
+        except OverflowError:
+            digits = int(value.bit_length() * 0.30103) + 1
+            raise UserError(f"{section}.{key} = an integer of about {digits} digits is not a finite number"
+                            + (f" (allowed: {allowed})" if allowed else "")) from None
+
+
 def _coerce_simple(section: str, key: str, value: Any, kind: type, allowed: str) -> Any:
+    _refuse_huge_int(section, key, value, allowed)
     where = f"{section}.{key} = {value!r}"
     if kind is str:
         if not isinstance(value, str):
@@ -116,6 +128,7 @@ def _coerce_simple(section: str, key: str, value: Any, kind: type, allowed: str)
 
 def _coerce_fmu(section: str, key: str, value: Any) -> Any:
     row = FMU_TABLES[section].ROWS[key]
+    _refuse_huge_int(section, key, value, row.range)
     msg = spec.problem(section, row, value)
     if msg:
         raise UserError(msg)
@@ -204,7 +217,7 @@ def parse_set(text: str) -> Tuple[str, str, Any]:
     raw = raw.strip()
     try:
         value = tomllib.loads(f"v = {raw}")["v"]
-    except tomllib.TOMLDecodeError:
+    except ValueError:      # TOMLDecodeError, or an integer of more than 4300 digits
         value = raw
     return section, key, value
 
@@ -243,7 +256,7 @@ def load(name_or_path: Optional[str] = None, sets: Iterable[str] = ()) -> Scenar
             raise UserError(f"cannot read scenario file {path}: {exc}") from None
         try:
             data = tomllib.loads(text)
-        except tomllib.TOMLDecodeError as exc:
+        except ValueError as exc:      # TOMLDecodeError, or an integer of more than 4300 digits
             raise UserError(f"scenario file {path} is not valid TOML: {exc}") from None
         if not data:
             raise UserError(f"scenario file {path} is empty; it needs at least one of the sections "

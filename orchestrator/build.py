@@ -16,10 +16,8 @@ source gives the same FMU, byte for byte.
 from __future__ import annotations
 
 import hashlib
-import io
 import os
 import re
-import shutil
 import sys
 import tempfile
 import uuid
@@ -27,7 +25,9 @@ import zipfile
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable, Dict, Iterable, List, Optional, Sequence, Tuple
+from typing import Callable, Dict, Iterable, List, Optional, Tuple
+
+from orchestrator import atomic
 
 ROOT = Path(__file__).resolve().parent.parent
 DEFAULT_OUT = ROOT / "fmus"
@@ -48,7 +48,6 @@ _UNITS: Dict[str, Dict[str, int]] = {
     "J": {"kg": 1, "m": 2, "s": -2}, "m": {"m": 1}, "kg": {"kg": 1}, "kg.m2": {"kg": 1, "m": 2},
     "m/s2": {"m": 1, "s": -2}, "s": {"s": 1}, "1/s": {"s": -1},
 }
-_FIXED_DATE = (2020, 1, 1, 0, 0, 0)
 _IMPORT = re.compile(r"^from (plant|controller) import ([\w, ]+)$", re.M)
 
 
@@ -164,28 +163,13 @@ def _build_one(model: str, bid: str, out: Path, postprocess: Optional[PostProces
     entries["modelDescription.xml"] = md
     guid = ET.fromstring(md).get("guid")
     target = out / f"{model}.fmu"
-    _write_zip_atomically(target, entries)
+    atomic.write_zip(target, entries)
     return Built(model, target, guid)
 
 
 def _read_zip(path: Path) -> Dict[str, bytes]:
     with zipfile.ZipFile(path) as zf:
         return {i.filename: zf.read(i) for i in zf.infolist() if not i.is_dir()}
-
-
-def _write_zip_atomically(target: Path, entries: Dict[str, bytes]) -> None:
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".part", dir=target.parent)
-    try:
-        with os.fdopen(fd, "wb") as fh, zipfile.ZipFile(fh, "w", zipfile.ZIP_DEFLATED) as zf:
-            for name in sorted(entries):
-                info = zipfile.ZipInfo(name, date_time=_FIXED_DATE)
-                info.compress_type = zipfile.ZIP_DEFLATED
-                info.external_attr = 0o644 << 16
-                zf.writestr(info, entries[name])
-        os.replace(tmp, target)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 def _table(model: str):

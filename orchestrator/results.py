@@ -10,16 +10,14 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 from collections import deque
 from pathlib import Path
-from contextlib import contextmanager
-from typing import Any, Dict, Iterator, Optional
+from typing import Any, Dict, Optional
 
 import numpy as np
 
 from controller import variables as controller_vars
-from orchestrator import classify
+from orchestrator import atomic, classify
 from orchestrator.master import COLUMNS, CTRL_OUT, PLANT_OUT
 from plant import variables as plant_vars
 
@@ -30,9 +28,6 @@ UNITS = "units.json"
 SCENARIO = "scenario.toml"
 FORMAT_VERSION = 1
 HISTORY_ROWS = 1 << 17      # rows kept in memory for the tail of a run that stops early
-
-_UMASK = os.umask(0)
-os.umask(_UMASK)
 
 _IDX = {name: i for i, name in enumerate(COLUMNS)}
 
@@ -45,31 +40,8 @@ def units() -> Dict[str, str]:
     return out
 
 
-@contextmanager
-def atomic_path(path: Path, suffix: str = ".part") -> Iterator[Path]:
-    """A temporary path beside ``path``, renamed to ``path`` when the block ends without error.
-
-    The file is readable as the umask allows (not mkstemp's 0600); on any error
-    or interruption the temporary file is removed and ``path`` is untouched.
-    """
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=suffix, dir=path.parent)
-    try:
-        os.fchmod(fd, 0o666 & ~_UMASK)
-        os.close(fd)
-        yield Path(tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
-def write_text_atomically(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` whole: temp file in the same folder, fsync, rename."""
-    with atomic_path(path) as tmp, open(tmp, "w", encoding="utf-8") as fh:
-        fh.write(text)
-        fh.flush()
-        os.fsync(fh.fileno())
+atomic_path = atomic.atomic_path
+write_text_atomically = atomic.write_text
 
 
 def write_json(path: Path, data: Any) -> None:

@@ -39,12 +39,11 @@ from __future__ import annotations
 
 import math
 import os
-import tempfile
-import zipfile
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Dict, Iterable, List, Optional, Sequence, Tuple
+from typing import Dict, Iterable, List, Optional, Tuple
 
+from orchestrator import atomic
 from orchestrator.errors import UserError
 from orchestrator.scenario import Scenario
 
@@ -68,7 +67,6 @@ CONNECTIONS: Tuple[Tuple[str, str, str, str], ...] = (
     + tuple((CONTROLLER, n, PLANT, n) for n in ("tau1", "tau2"))
 )
 
-_FIXED_DATE = (2020, 1, 1, 0, 0, 0)
 _BASE_UNITS = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
 _KIND = {"parameter": "parameter", "calculatedParameter": "calculatedParameter",
          "input": "input", "output": "output"}
@@ -332,29 +330,8 @@ def export(sc: Scenario, out: Path, fmu_paths: Dict[str, Path]) -> Path:
     if problems:    # a bug here, not bad input
         raise RuntimeError("the generated SystemStructure.ssd violates the SSP 1.0 schema: " + problems[0])
     entries = {SSD_NAME: ssd, **blobs}
-    _write_zip_atomically(out, entries)
+    atomic.write_zip(out, entries, stored=(".fmu",))  # the FMUs are zip archives already
     return out
-
-
-def _write_zip_atomically(target: Path, entries: Dict[str, bytes]) -> None:
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".part", dir=target.parent or ".")
-    try:
-        umask = os.umask(0)
-        os.umask(umask)
-        os.fchmod(fd, 0o666 & ~umask)
-        with os.fdopen(fd, "wb") as fh, zipfile.ZipFile(fh, "w") as zf:
-            for name in sorted(entries):
-                info = zipfile.ZipInfo(name, date_time=_FIXED_DATE)
-                # the FMUs are zip archives already
-                info.compress_type = zipfile.ZIP_STORED if name.endswith(".fmu") else zipfile.ZIP_DEFLATED
-                info.external_attr = 0o644 << 16
-                zf.writestr(info, entries[name])
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, target)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 def read_parameters(ssd: bytes) -> Dict[str, Dict[str, Tuple[str, str]]]:

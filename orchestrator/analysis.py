@@ -310,11 +310,23 @@ def analyze(lam: float, ts: float, alpha: float, gamma: float, phi: float) -> Di
     lam, ts, alpha, gamma, phi = (float(v) for v in (lam, ts, alpha, gamma, phi))
     beta = alpha + gamma / phi
     x = lam * ts
+    reach = (f"lambda = {lam:g} 1/s, Ts = {ts:g} s, gamma = {gamma:g} rad/s, phi = {phi:g} rad/s give "
+             f"lambda*Ts = {x:g}, lambda/Ts = {lam / ts:g} 1/s^2, beta = alpha + gamma/phi = {beta:g}: "
+             f"the loop matrices overflow double precision; allowed: values for which these are finite "
+             f"and the poles computable (any practical design)")
+    if not all(math.isfinite(v) for v in (x, lam / ts, beta)):
+        raise UserError(reach)
     models: Dict[str, Any] = {}
     warnings: List[str] = []
     for model in MODELS:
-        inside = loop_report(model, lam, ts, beta)
-        reaching = loop_report(model, lam, ts, alpha)
+        try:
+            with np.errstate(all="ignore"):
+                inside = loop_report(model, lam, ts, beta)
+                reaching = loop_report(model, lam, ts, alpha)
+        except (np.linalg.LinAlgError, ValueError, OverflowError, ZeroDivisionError):
+            raise UserError(reach) from None
+        if not all(math.isfinite(r["spectral_radius"]) for r in (inside, reaching)):
+            raise UserError(reach)
         entry = dict(inside)
         entry["reaching"] = reaching
         entry["prediction"] = predict(inside["stable"], reaching["stable"])

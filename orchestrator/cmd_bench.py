@@ -1,0 +1,71 @@
+"""``scara-cosim bench [--json] [--quick] [--only ITEM,...] [--markdown FILE] [--fmus DIR]``."""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from orchestrator.errors import UserError
+
+ITEMS = ("overhead", "libcosim", "solve_ivp", "growth", "sweep", "startup")   # = bench.ITEMS
+
+HELP = """\
+Measure, in one run, six ratios and print them as one table (then the details):
+
+  1 overhead   the default scenario co-simulated / the same code in-process (target <= 1.05),
+               and where the co-simulation's time goes (FMU calls vs the master's Python)
+  2 libcosim   libcosim / our master on the same FMUs and step (target >= 3)
+  3 solve_ivp  a hand-written solve_ivp sampled-data loop / ours at equal accuracy (target >= 5)
+  4 growth     time per sample and peak RSS at 20, 200, 2000 s (Ts = 0.01) and 20, 200 s (Ts = 1 ms)
+  5 sweep      cells/s: 1 vs 2 workers, instance reuse vs re-instantiation
+  6 startup    scara-cosim --help and a 1 s run as subprocesses, import-time breakdown
+
+Contenders are timed side by side, alternating, after a warm-up round; medians
+are reported.  Each item runs in its own child process.  The full run takes a
+few minutes; --quick is a smoke version of seconds (its numbers are not the
+benchmark).  A progress line per item goes to stderr.  See docs/benchmarks.md.
+"""
+
+
+def register(sub) -> None:
+    p = sub.add_parser("bench", help="benchmarks: FMI overhead, libcosim, solve_ivp, growth, sweeps, start-up",
+                       description=HELP, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--json", action="store_true", help="print the full result as JSON instead of the table")
+    p.add_argument("--quick", action="store_true", help="short runs and few repeats: a smoke test of seconds")
+    p.add_argument("--only", metavar="ITEM,...", help=f"run only these items ({', '.join(ITEMS)})")
+    p.add_argument("--markdown", type=Path, metavar="FILE",
+                   help="also write the table and the machine into FILE (the generated block between its "
+                        "bench markers is replaced, the rest of the file kept), e.g. docs/benchmarks.md")
+    p.add_argument("--fmus", type=Path, metavar="DIR",
+                   help="folder with ScaraPlant.fmu and DsmcController.fmu (default: the project's fmus/, "
+                        "built when missing or stale)")
+    p.add_argument("--no-details", action="store_true", help="print the summary table only")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from orchestrator import bench
+
+    items = None
+    if args.only:
+        items = [s.strip() for s in args.only.split(",") if s.strip()]
+        bad = [s for s in items if s not in bench.ITEMS]
+        if bad:
+            raise UserError(f"--only: unknown item(s) {', '.join(bad)}; choose from {', '.join(bench.ITEMS)}")
+    command = " ".join(["scara-cosim bench"] + (["--quick"] if args.quick else []) + (["--json"] if args.json else [])
+                       + ([f"--only {args.only}"] if args.only else [])
+                       + ([f"--fmus {args.fmus}"] if args.fmus else [])
+                       + ([f"--markdown {args.markdown}"] if args.markdown else []))
+    result = bench.run_all(quick=args.quick, fmu_dir=args.fmus, items=items, command=command)
+    if args.markdown is not None:
+        bench.write_markdown(result, args.markdown)
+    if args.json:
+        print(json.dumps(result, indent=1, default=bench._json_default))
+    else:
+        sys.stdout.write(bench.format_text(result, details=not args.no_details))
+    failed = [it["item"] for it in result["items"] if it.get("error")]
+    if failed:
+        print(f"scara-cosim bench: item(s) {', '.join(failed)} failed (see above)", file=sys.stderr)
+        return 1
+    return 0

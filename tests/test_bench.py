@@ -1,0 +1,131 @@
+"""Smoke test of ``scara-cosim bench --quick --json`` (orchestrator/bench.py).
+
+The benchmark is run once, end to end (every item in its own child process, as
+the CLI runs it), on FMUs built into a temporary folder.  These tests check that
+it runs and that its accuracy figures hold; they never assert on speed (the
+ratios are only required to be numbers).
+"""
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT / "tests"))
+sys.path.insert(0, str(ROOT))
+
+import orch_helpers  # noqa: E402
+from orchestrator import bench, cli  # noqa: E402
+
+ERROR_BOUND = 1e-10        # max joint-angle error [rad] of ours and of the chosen solve_ivp run vs the reference
+AGREE = 1e-9               # ours vs libcosim, every column and row
+
+
+@pytest.fixture(scope="module")
+def result(tmp_path_factory):
+    fmu_dir = orch_helpers.built_fmus(tmp_path_factory)
+    p = subprocess.run([sys.executable, "-m", "orchestrator.cli", "bench", "--quick", "--json",
+                        "--fmus", str(fmu_dir)], cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stderr[-3000:]
+    # a progress line per item on stderr, nothing but JSON on stdout
+    assert sum("bench: [" in line for line in p.stderr.splitlines()) >= 2 * len(bench.ITEMS)
+    return json.loads(p.stdout)
+
+
+def _item(result, name):
+    (it,) = [i for i in result["items"] if i["item"] == name]
+    assert not it.get("error"), it.get("error")
+    return it
+
+
+def _number(x) -> bool:
+    return isinstance(x, (int, float)) and math.isfinite(x) and x > 0
+
+
+def test_every_item_ran_and_machine_recorded(result):
+    assert [i["item"] for i in result["items"]] == list(bench.ITEMS)
+    assert result["quick"] is True
+    m = result["machine"]
+    assert m["nproc"] >= 1 and m["python"] and len(m["loadavg_start"]) == 3
+    for it in result["items"]:
+        assert not it.get("error"), (it["item"], it.get("error"))
+        assert it["headline"]["target"] is not None
+
+
+def test_overhead_same_work_both_ways(result):
+    d = _item(result, "overhead")["data"]
+    assert d["deriv_evals_agree"], d["deriv_evals"]        # the FMU and the direct loop integrate alike
+    assert _number(_item(result, "overhead")["headline"]["value"])
+    assert 0 < d["inside_fmu_share"] <= 1
+    assert set(d["profile_cosim"]["parts"])                 # the breakdown was produced
+
+
+def test_solve_ivp_accuracy(result):
+    it = _item(result, "solve_ivp")
+    d = it["data"]
+    assert d["ours_error"] < ERROR_BOUND
+    assert d["reference"]["self_error"] < 1e-12
+    assert d["best"] is not None and _number(it["headline"]["value"])
+    assert d["best_error"] <= d["ours_error"] < ERROR_BOUND  # compared at equal (or better) accuracy
+    for s in d["scan"]:
+        assert s["as_accurate"] == (s["error"] <= d["ours_error"])
+
+
+def test_libcosim_same_trajectory(result):
+    it = next(i for i in result["items"] if i["item"] == "libcosim")
+    if it.get("skipped"):
+        pytest.skip(it["skipped"])
+    d = it["data"]
+    assert d["agree"] and max(d["max_abs_diff"].values()) <= AGREE
+    assert _number(it["headline"]["value"])
+
+
+def test_growth_runs_complete_and_stream(result):
+    d = _item(result, "growth")["data"]
+    for r in d["runs"]:
+        assert r["rows"] == r["samples"] + 1
+        assert r["peak_rss_mb"] > 0 and r["csv_mb"] > 0
+        assert _number(r["us_per_sample"])
+
+
+def test_sweep_every_cell_done(result):
+    d = _item(result, "sweep")["data"]
+    assert d["all_done"] and d["cells"] >= 4
+    assert all(_number(v) for v in d["cells_per_s"].values())
+
+
+def test_startup_timed(result):
+    d = _item(result, "startup")["data"]
+    assert all(_number(t["median"]) for t in d["times"].values())
+    assert d["imports_help"]["top"]
+
+
+def test_markdown_block_replaced_in_place(result, tmp_path):
+    doc = tmp_path / "benchmarks.md"
+    doc.write_text("# Benchmarks\n\nhand-written intro\n\n" + bench.MARK_BEGIN + "\nold\n" + bench.MARK_END
+                   + "\n\nhand-written analysis\n")
+    bench.write_markdown(result, doc)
+    text = doc.read_text()
+    assert "hand-written intro" in text and "hand-written analysis" in text and "\nold\n" not in text
+    assert text.count(bench.MARK_BEGIN) == 1 and text.count(bench.MARK_END) == 1
+    assert "| 1 | " in text and "nproc" in text
+    bench.write_markdown(result, doc)                      # idempotent
+    assert doc.read_text() == text
+
+
+def test_text_table_lists_every_item(result):
+    out = bench.format_text(result)
+    for i in range(1, len(bench.ITEMS) + 1):
+        assert f"\n{i}  " in out
+
+
+def test_unknown_item_is_bad_input(capsys):
+    from orchestrator import cmd_bench
+    assert cmd_bench.ITEMS == bench.ITEMS                 # the CLI's help lists the items without importing bench
+    assert cli.main(["bench", "--only", "overhead,nope"]) == 2
+    assert "nope" in capsys.readouterr().err

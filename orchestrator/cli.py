@@ -29,6 +29,7 @@ COMMANDS = {
     "reproduce": "orchestrator.cmd_reproduce",
     "analyze": "orchestrator.cmd_analyze",
     "export-ssp": "orchestrator.cmd_export_ssp",
+    "bench": "orchestrator.cmd_bench",
 }
 
 DESCRIPTION = """\

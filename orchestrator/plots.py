@@ -9,6 +9,7 @@ arm.png       a sketch of the arm at a few instants
 """
 from __future__ import annotations
 
+import contextlib
 import json
 from pathlib import Path
 from typing import List
@@ -26,13 +27,18 @@ def load_folder(folder: Path):
     """(columns, summary, scenario dict) of a result folder, with clear errors for anything else."""
     import tomllib
 
+    from orchestrator import scenario
+
     folder = Path(folder)
     if not folder.is_dir():
-        raise UserError(f"{folder} is not a result folder (no such folder)")
+        raise UserError(f"{folder} is not a result folder "
+                        f"({'a file, not a folder' if folder.exists() else 'no such folder'})")
     try:
         summary = json.loads((folder / results.SUMMARY).read_text(encoding="utf-8"))
     except FileNotFoundError:
         raise UserError(f"{folder} is not a result folder: {results.SUMMARY} is missing") from None
+    except OSError as exc:
+        raise UserError(f"{folder / results.SUMMARY} cannot be read: {exc.strerror}") from None
     except (ValueError, UnicodeDecodeError) as exc:
         raise UserError(f"{folder / results.SUMMARY} is not valid JSON: {exc}") from None
     version = summary.get("format_version") if isinstance(summary, dict) else None
@@ -43,6 +49,10 @@ def load_folder(folder: Path):
         sc = tomllib.loads((folder / results.SCENARIO).read_text(encoding="utf-8"))
     except (OSError, ValueError) as exc:
         raise UserError(f"{folder / results.SCENARIO} cannot be read: {exc}") from None
+    try:
+        sc = scenario.resolve(sc).as_dict()     # the values the figures use are checked too
+    except UserError as exc:
+        raise UserError(f"{folder / results.SCENARIO} is not a scenario this version wrote: {exc}") from None
     try:
         cols = results.read_result(folder)
     except (OSError, ValueError) as exc:
@@ -74,6 +84,9 @@ def plot_folder(folder: Path) -> List[Path]:
             f"(Ts = {ctrl.get('Ts')} s, lambda = {lam}, phi = {phi})"
     t = c["time"]
     written = []
+    # the set is written whole: every figure to a temporary file, all renamed at the end
+    # (a failure, e.g. a full disk, leaves the folder's figures as they were)
+    stack = contextlib.ExitStack()
 
     def new(rows=2, **kw):
         fig, axes = plt.subplots(rows, 1, figsize=(8, 2.8 * rows), sharex=kw.pop("sharex", True), **kw)
@@ -82,9 +95,19 @@ def plot_folder(folder: Path) -> List[Path]:
 
     def done(fig, name):
         fig.tight_layout()
-        _save(fig, folder / name)
-        plt.close(fig)
+        tmp = stack.enter_context(results.atomic_path(folder / name, suffix=".png"))
+        try:
+            fig.savefig(tmp, dpi=110)
+        finally:
+            plt.close(fig)
         written.append(folder / name)
+
+    with stack:
+        _draw(plt, c, t, lam, phi, plant, title, new, done)
+    return written
+
+
+def _draw(plt, c, t, lam, phi, plant, title, new, done) -> None:
 
     fig, ax = new()
     for a, i in zip(ax, (1, 2)):
@@ -166,4 +189,3 @@ def plot_folder(folder: Path) -> List[Path]:
     a.legend(fontsize=7, loc="best")
     a.grid(alpha=0.3)
     done(fig, "arm.png")
-    return written

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import os
+import warnings
 from collections import deque
 from pathlib import Path
 from typing import Any, Dict, Optional
@@ -166,5 +167,11 @@ def read_result(folder: Path) -> Dict[str, np.ndarray]:
     path = folder / RESULT if (folder / RESULT).is_file() else folder / PARTIAL
     with open(path, encoding="ascii") as fh:
         header = fh.readline().strip().split(",")
-    data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")      # numpy's "input contained no data": refused below
+        data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    if data.shape[0] == 0:
+        raise ValueError(f"{path.name} holds no rows")
+    if data.shape[1] != len(header):
+        raise ValueError(f"{path.name} has {data.shape[1]} columns but {len(header)} names in its header")
     return {name: data[:, i] for i, name in enumerate(header)}

@@ -7,9 +7,12 @@ Thresholds (also written into every summary.json):
   growing through the tail: its maximum over the last 10 % of the run is more
   than GROWTH times that over the 10 % before, and above phi.
 * chattering: over the last 20 % of the run (the tail) s1 or s2 changes sign
-  at least MIN_SIGN_CHANGES times at a non-decaying amplitude: the maximum of
-  |s| over the last 10 % is at least DECAY_RATIO of that over the 10 % before,
-  and at least FLOOR_PHI * phi (so rounding noise about s = 0 is not chattering).
+  at least MIN_SIGN_CHANGES times, and at least once every 1/MIN_SIGN_RATE
+  samples (a switching at the sampling rate, not a smooth residual that follows
+  the reference, which changes sign twice per reference period however long the
+  run), at a non-decaying amplitude: the maximum of |s| over the last 10 % is at
+  least DECAY_RATIO of that over the 10 % before, and at least FLOOR_PHI * phi
+  (so rounding noise about s = 0 is not chattering).
 * converged: everything else (s settles inside the layer, the error decays).
 """
 from __future__ import annotations
@@ -23,6 +26,7 @@ Q_BOUND = 50.0          # rad
 S_BOUND = 1.0e3         # rad/s
 GROWTH = 3.0
 MIN_SIGN_CHANGES = 10
+MIN_SIGN_RATE = 0.1     # sign changes per sample
 DECAY_RATIO = 0.5
 FLOOR_PHI = 1e-3
 TAIL = 0.2              # fraction of the run that is the tail
@@ -33,7 +37,8 @@ OUTCOMES = ("converged", "chattering", "diverged")
 def thresholds() -> Dict[str, float]:
     """The classifier's constants, for summary.json."""
     return {"q_bound_rad": Q_BOUND, "s_bound_rad_per_s": S_BOUND, "growth": GROWTH,
-            "min_sign_changes": MIN_SIGN_CHANGES, "decay_ratio": DECAY_RATIO,
+            "min_sign_changes": MIN_SIGN_CHANGES, "min_sign_changes_per_sample": MIN_SIGN_RATE,
+            "decay_ratio": DECAY_RATIO,
             "floor_phi": FLOOR_PHI, "tail_fraction": TAIL}
 
 
@@ -52,11 +57,14 @@ class TailStats:
     max_s: float = 0.0
     max_s_first: float = 0.0           # max |s| in [t_tail, t_mid)
     max_s_last: float = 0.0            # max |s| in [t_mid, end]
+    t_last: float = 0.0                # latest time seen [s]
     sign_changes: Dict[str, int] = field(default_factory=lambda: {"s1": 0, "s2": 0})
     _last_sign: Dict[str, float] = field(default_factory=lambda: {"s1": 0.0, "s2": 0.0})
 
     def update(self, t: np.ndarray, e: Tuple[np.ndarray, np.ndarray], s: Tuple[np.ndarray, np.ndarray]) -> None:
         """Add rows with times t [s], errors e [rad] and sliding variables s [rad/s]."""
+        if t.size:
+            self.t_last = max(self.t_last, float(t[-1]))
         mask = t >= self.t_tail
         if not mask.any():
             return
@@ -80,14 +88,16 @@ class TailStats:
                 self._last_sign[name] = float(sg[-1])
 
 
-def classify(stats: TailStats, phi: float, bound_passed: bool) -> str:
-    """The outcome from the tail statistics; ``phi`` [rad/s] is the controller's boundary layer."""
+def classify(stats: TailStats, phi: float, Ts: float, bound_passed: bool) -> str:
+    """The outcome from the tail statistics; ``phi`` [rad/s] is the boundary layer, ``Ts`` [s] the sampling period."""
     if bound_passed:
         return "diverged"
     a1, a2 = stats.max_s_first, stats.max_s_last
     if a2 > GROWTH * a1 and a2 > phi:
         return "diverged"
     changes = max(stats.sign_changes.values())
-    if changes >= MIN_SIGN_CHANGES and a2 >= DECAY_RATIO * a1 and a2 >= FLOOR_PHI * phi:
+    samples = max(1.0, (stats.t_last - stats.t_tail) / Ts)
+    if (changes >= MIN_SIGN_CHANGES and changes >= MIN_SIGN_RATE * samples
+            and a2 >= DECAY_RATIO * a1 and a2 >= FLOOR_PHI * phi):
         return "chattering"
     return "converged"

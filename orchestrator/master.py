@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
+import os
 import signal
 import sys
 import threading
@@ -122,6 +123,7 @@ class _Slave:
         self.echo = None          # what fmi2Instantiate logs goes into the error below, if it fails
         self.messages: List[str] = []
         self.alive = False
+        cwd = os.getcwd()
         try:
             self.slave = FMU2Slave(guid=fmu.guid, unzipDirectory=str(fmu.unzipdir),
                                    modelIdentifier=fmu.model_description.coSimulation.modelIdentifier,
@@ -129,6 +131,8 @@ class _Slave:
         except Exception as exc:         # fmpy: the shared library is missing or cannot be loaded
             raise UserError(f"FMU {fmu.path} cannot be loaded: {_one_line(str(exc))}; "
                             f"rebuild it with 'scara-cosim build'") from None
+        finally:
+            os.chdir(cwd)                # fmpy 0.3 leaves the binary's folder as the cwd when loading fails
         cb = fmi2CallbackFunctions()
         cb.logger = fmi2CallbackLoggerTYPE(self._log)
         cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)

@@ -74,17 +74,24 @@ def run(args: argparse.Namespace) -> int:
         from orchestrator import libcosim_engine
         libcosim_engine.check(sc)       # bad input refused before anything is written
     out = args.out if args.out is not None else Path("results") / sc.name
+    created = _missing_folders(out)
     runner.prepare_folder(out)
     echo = (lambda line: None) if args.quiet else (lambda line: print(line, file=sys.stderr))
     for w in sc.warnings:
         echo(f"warning: {w}")
-    fmu_dir = ensure_fmus(args.fmus, args.quiet)
-    paths = default_paths(fmu_dir)
-    if args.engine == "libcosim":
+    try:        # FMUs that cannot be used leave no empty output folder behind
+        fmu_dir = ensure_fmus(args.fmus, args.quiet)
+        paths = default_paths(fmu_dir)
+        master = None if args.engine == "libcosim" else \
+            Master(paths["ScaraPlant"], paths["DsmcController"], echo=echo)
+    except BaseException:
+        _remove_empty(created)
+        raise
+    if master is None:
         summary = libcosim_engine.simulate(sc, out, paths["ScaraPlant"], paths["DsmcController"], echo,
                                            progress_bar=not args.quiet)
     else:
-        with Master(paths["ScaraPlant"], paths["DsmcController"], echo=echo) as master:
+        with master:
             summary = runner.simulate(sc, out, master, progress_bar=not args.quiet)
     figures = []
     if not args.no_plots and summary["rows"] > 1:
@@ -99,6 +106,23 @@ def run(args: argparse.Namespace) -> int:
         extra = f", {len(figures)} figures" if figures else ""
         print(f"results in {out}/ (result.csv, summary.json, units.json, scenario.toml{extra})")
     return 0
+
+
+def _missing_folders(folder: Path) -> list:
+    """``folder`` and those of its parents that do not exist yet, deepest first."""
+    missing, p = [], Path(folder)
+    while not p.exists() and p != p.parent:
+        missing.append(p)
+        p = p.parent
+    return missing
+
+
+def _remove_empty(folders: list) -> None:
+    for p in folders:
+        try:
+            p.rmdir()
+        except OSError:
+            return
 
 
 def describe(summary: dict) -> str:

@@ -30,8 +30,12 @@ def energy_check(plant_fmu: Path, stop_time: float = STOP_TIME) -> Dict[str, Any
 
     fmu = open_fmu(plant_fmu, "ScaraPlant", variables.ROWS.keys())
     out = ["q1", "q2", "qd1", "qd2", "E_kin", "E_pot", "E_total"]
-    res = simulate_fmu(str(fmu.unzipdir), validate=False, stop_time=stop_time, step_size=STEP,
-                       output_interval=STEP, start_values=dict(START), output=out, fmi_type="CoSimulation")
+    from orchestrator.master import deferred_interrupts, interrupt_pending
+    # Ctrl-C stops fmpy's loop between steps (raised when the block ends), not inside the FMU
+    with deferred_interrupts():
+        res = simulate_fmu(str(fmu.unzipdir), validate=False, stop_time=stop_time, step_size=STEP,
+                           output_interval=STEP, start_values=dict(START), output=out, fmi_type="CoSimulation",
+                           step_finished=lambda time, recorder: not interrupt_pending())
     t = res["time"]
     if len(t) == 0 or abs(t[-1] - stop_time) > 1e-9 * stop_time:
         raise UserError(f"energy check: fmpy's simulate_fmu stopped at t = {t[-1] if len(t) else 0} s "

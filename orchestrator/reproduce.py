@@ -37,14 +37,41 @@ def _scenario(name: str, setup: str, stop_time: Optional[float]) -> scenario.Sce
     return sc
 
 
+REPORT_FILES = ("report.md", "report.html", "table.csv", "table.json", "energy.png", "root_locus.png")
+
+
+def _init_worker(plant_fmu: str, ctrl_fmu: str) -> None:
+    """Pool worker: Ctrl-C only marks the interrupt; the run in progress stops at its next plant step
+    (its folder then holds result.partial.csv and a summary with "complete": false), and no new run
+    starts.  The parent forwards Ctrl-C to the workers, so this holds however it was sent."""
+    import signal
+    from orchestrator import master, sweep
+    signal.signal(signal.SIGINT, master.note_sigint)
+    sweep._init_worker(plant_fmu, ctrl_fmu, True)
+
+
 def _run_one(name: str, setup: str, stop_time: Optional[float], folder: str) -> Dict[str, Any]:
     """Worker: one scenario in one setup, with its figures."""
-    from orchestrator import plots, runner, sweep
+    from orchestrator import master, plots, runner, sweep
+    if master.interrupt_pending():
+        raise KeyboardInterrupt
     sc = _scenario(name, setup, stop_time)
     summary = runner.simulate(sc, Path(folder), sweep._master())
     if summary["rows"] > 1:
         plots.plot_folder(Path(folder))
     return summary
+
+
+def _stop_workers(pool: ProcessPoolExecutor, futs) -> None:
+    """No new run; SIGINT to every worker (see _init_worker) so that the runs in progress stop."""
+    import signal
+    for fut in futs:
+        fut.cancel()
+    for proc in list((getattr(pool, "_processes", None) or {}).values()):
+        try:
+            os.kill(proc.pid, signal.SIGINT)
+        except (OSError, AttributeError):
+            pass
 
 
 def _predict(sc: scenario.Scenario) -> Dict[str, Any]:
@@ -55,24 +82,50 @@ def _predict(sc: scenario.Scenario) -> Dict[str, Any]:
 
 def reproduce(out: Path, stop_time: Optional[float], workers: int, fmus: Tuple[str, str],
               progress: bool = True) -> Dict[str, Any]:
-    """Run everything and write the report into ``out``; returns the table rows and checks."""
-    from orchestrator import analysis_plots, energy, runner, sweep
+    """Run everything and write the report into ``out``; returns the table rows and checks.
+
+    Bad input (a stop time, the FMUs) is refused before anything is written.  Ctrl-C, or a
+    run that fails, stops the other runs at their next plant step; the runs that finished
+    keep their folders, and no report or table is written (an older one is removed first)."""
+    from controller import variables as controller_vars
+    from orchestrator import analysis_plots, energy, runner
+    from orchestrator.fmu_files import open_fmu
+    from plant import variables as plant_vars
+    tasks = [(name, setup) for name in SCENARIOS for setup in setups.NAMES]
+    for name, setup in tasks:
+        _scenario(name, setup, stop_time)
+    open_fmu(Path(fmus[0]), "ScaraPlant", plant_vars.ROWS.keys())
+    open_fmu(Path(fmus[1]), "DsmcController", controller_vars.ROWS.keys())
+    created = [p for p in (out / "runs", out) if not p.exists()]
     out = runner.prepare_folder(out)
     runs_dir = runner.prepare_folder(out / "runs")
-    tasks = [(name, setup) for name in SCENARIOS for setup in setups.NAMES]
+    for stale in REPORT_FILES:          # never an older report beside new runs
+        (out / stale).unlink(missing_ok=True)
     summaries: Dict[Tuple[str, str], Dict[str, Any]] = {}
     bar = None
     if progress:
         from tqdm import tqdm
         bar = tqdm(total=len(tasks) + 1, unit="run", desc="reproduce")
-    with ProcessPoolExecutor(max_workers=workers or (os.cpu_count() or 1), initializer=sweep._init_worker,
-                             initargs=(fmus[0], fmus[1], True)) as pool:
+    pool = ProcessPoolExecutor(max_workers=min(workers or (os.cpu_count() or 1), len(tasks)),
+                               initializer=_init_worker, initargs=(fmus[0], fmus[1]))
+    futs = {}
+    try:
         futs = {pool.submit(_run_one, name, setup, stop_time, str(runs_dir / f"{name}-{setup}")): (name, setup)
                 for name, setup in tasks}
         for fut in as_completed(futs):
             summaries[futs[fut]] = fut.result()
             if bar is not None:
                 bar.update(1)
+    except BaseException:
+        _stop_workers(pool, futs)
+        for p in created:                 # folders made for nothing
+            try:
+                p.rmdir()
+            except OSError:
+                pass
+        raise
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
     check = energy.energy_check(Path(fmus[0]))
     energy.plot_energy(check, out / "energy.png")
     if bar is not None:

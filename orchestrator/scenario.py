@@ -240,6 +240,14 @@ def find(name_or_path: Optional[str]) -> Optional[Path]:
                     f"shipped: {', '.join(names)} (or give a path to a .toml file)")
 
 
+def _table(data: Dict[str, Any], section: str) -> Dict[str, Any]:
+    """The section's table, created if absent; a section that is not a table is refused."""
+    table = data.setdefault(section, {})
+    if not isinstance(table, dict):
+        raise UserError(f"[{section}] must be a table of key = value lines")
+    return table
+
+
 def available() -> List[str]:
     """Names of the scenarios shipped in scenarios/."""
     return sorted(p.stem for p in SCENARIO_DIR.glob("*.toml"))
@@ -266,7 +274,7 @@ def load(name_or_path: Optional[str] = None, sets: Iterable[str] = ()) -> Scenar
         if section not in SECTIONS:
             raise UserError(f"--set {text!r}: unknown section {section!r}{_did_you_mean(section, SECTIONS)}; "
                             f"allowed: {', '.join(SECTIONS)}")
-        data.setdefault(section, {})[key] = value
-    if path is not None and "name" not in data.get("experiment", {}):
-        data.setdefault("experiment", {})["name"] = path.stem
+        _table(data, section)[key] = value
+    if path is not None and "name" not in _table(data, "experiment"):
+        _table(data, "experiment")["name"] = path.stem
     return resolve(data, source=str(path) if path else None)

@@ -142,8 +142,11 @@ class ResultSink:
     def discard(self) -> None:
         """Close and delete the partial stream (used when nothing should be kept)."""
         if self._fh is not None:
-            self._fh.close()
-            self._fh = None
+            fh, self._fh = self._fh, None
+            try:
+                fh.close()          # flushes what is buffered: fails again on a full disk
+            except OSError:
+                pass
         if self.part is not None:
             self.part.unlink(missing_ok=True)
 

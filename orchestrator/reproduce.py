@@ -11,6 +11,7 @@ import base64
 import csv
 import datetime
 import html
+import importlib
 import io
 import math
 import os
@@ -45,8 +46,9 @@ def _init_worker(plant_fmu: str, ctrl_fmu: str) -> None:
     (its folder then holds result.partial.csv and a summary with "complete": false), and no new run
     starts.  The parent forwards Ctrl-C to the workers, so this holds however it was sent."""
     import signal
-    from orchestrator import master, sweep
-    signal.signal(signal.SIGINT, master.note_sigint)
+    from orchestrator import master
+    signal.signal(signal.SIGINT, master.note_sigint)    # first: a forked worker has it from birth anyway
+    from orchestrator import sweep
     sweep._init_worker(plant_fmu, ctrl_fmu, True)
 
 
@@ -88,8 +90,9 @@ def reproduce(out: Path, stop_time: Optional[float], workers: int, fmus: Tuple[s
     run that fails, stops the other runs at their next plant step; the runs that finished
     keep their folders, and no report or table is written (an older one is removed first)."""
     from controller import variables as controller_vars
-    from orchestrator import analysis_plots, energy, runner
+    from orchestrator import analysis_plots, energy, master, runner
     from orchestrator.fmu_files import open_fmu
+    importlib.import_module("orchestrator.sweep")     # before the workers fork (see below)
     from plant import variables as plant_vars
     tasks = [(name, setup) for name in SCENARIOS for setup in setups.NAMES]
     for name, setup in tasks:
@@ -110,8 +113,11 @@ def reproduce(out: Path, stop_time: Optional[float], workers: int, fmus: Tuple[s
                                initializer=_init_worker, initargs=(fmus[0], fmus[1]))
     futs = {}
     try:
-        futs = {pool.submit(_run_one, name, setup, stop_time, str(runs_dir / f"{name}-{setup}")): (name, setup)
-                for name, setup in tasks}
+        # the workers are forked during the first submit: with Ctrl-C deferred, they are born with the
+        # deferring handler (and with sweep imported), so no Ctrl-C reaches one before _init_worker ran
+        with master.deferred_interrupts():
+            futs = {pool.submit(_run_one, name, setup, stop_time, str(runs_dir / f"{name}-{setup}")): (name, setup)
+                    for name, setup in tasks}
         for fut in as_completed(futs):
             summaries[futs[fut]] = fut.result()
             if bar is not None:

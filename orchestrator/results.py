@@ -9,11 +9,12 @@ that did not end properly (an FMU error, an interruption) leaves
 from __future__ import annotations
 
 import json
+import bisect
 import os
 import warnings
 from collections import deque
 from pathlib import Path
-from typing import Any, Dict, Optional
+from typing import Any, Dict, List, Optional, Tuple
 
 import numpy as np
 
@@ -80,8 +81,12 @@ class ResultSink:
         self.t_diverged: Optional[float] = None
         self.t_last = 0.0
         self._views = None
-        self._history: "deque[np.ndarray]" = deque()   # the last rows, for an early stop's tail
+        # for the tail of a run that stops early: where each flushed chunk starts in the CSV
+        # (time, file offset), or, with no CSV, the last HISTORY_ROWS rows in memory
+        self._offsets: List[Tuple[float, int]] = []
+        self._history: "deque[np.ndarray]" = deque()
         self._history_rows = 0
+        self.csv: Optional[Path] = None
         self._fh = None
         self.part: Optional[Path] = None
         if self.folder is not None:
@@ -116,11 +121,13 @@ class ResultSink:
         taus = np.abs(block[:, [_IDX["tau1"], _IDX["tau2"]]])
         self.max_tau = max(self.max_tau, float(np.nanmax(taus)) if np.isfinite(taus).any() else np.inf)
         if self._fh is not None:
+            self._offsets.append((float(t[0]), self._fh.tell()))
             np.savetxt(self._fh, block, fmt="%.17g", delimiter=",")
-        self._history.append(block.copy())
-        self._history_rows += len(block)
-        while self._history_rows - len(self._history[0]) >= HISTORY_ROWS:
-            self._history_rows -= len(self._history.popleft())
+        else:
+            self._history.append(block.copy())
+            self._history_rows += len(block)
+            while self._history_rows - len(self._history[0]) >= HISTORY_ROWS:
+                self._history_rows -= len(self._history.popleft())
         self.rows += self.i
         self.i = 0
 
@@ -137,6 +144,7 @@ class ResultSink:
         other = self.folder / (PARTIAL if complete else RESULT)
         os.replace(self.part, target)
         other.unlink(missing_ok=True)
+        self.csv = target
         return target
 
     def discard(self) -> None:
@@ -153,12 +161,21 @@ class ResultSink:
     def tail_of_early_stop(self) -> None:
         """After an early stop, the tail statistics over the last 20 % of what ran.
 
-        Computed from the last HISTORY_ROWS rows kept in memory (all of them when
-        the run was shorter than that)."""
+        Read back from the CSV, from the chunk that holds the tail's start on (memory
+        stays flat however long the run); with no CSV, from the last HISTORY_ROWS rows
+        kept in memory (all of them when the run was shorter than that)."""
         t_end = self.t_last
         stats = classify.TailStats(t_tail=(1 - classify.TAIL) * t_end, t_mid=(1 - classify.TAIL / 2) * t_end)
-        if self._history:
+        data = None
+        if self.csv is not None and self._offsets:
+            starts = [t0 for t0, _ in self._offsets]
+            offset = self._offsets[max(0, bisect.bisect_right(starts, stats.t_tail) - 1)][1]
+            with open(self.csv, encoding="ascii") as fh:
+                fh.seek(offset)
+                data = np.loadtxt(fh, delimiter=",", ndmin=2)
+        elif self._history:
             data = np.concatenate(list(self._history))
+        if data is not None and data.size:
             stats.update(data[:, 0], (data[:, _IDX["e1"]], data[:, _IDX["e2"]]),
                          (data[:, _IDX["s1"]], data[:, _IDX["s2"]]))
         self.stats = stats

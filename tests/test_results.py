@@ -1,0 +1,73 @@
+"""results.ResultSink: streamed CSV, and the tail of a run that stops early (read back, not kept)."""
+from __future__ import annotations
+
+import ctypes
+
+import numpy as np
+import pytest
+
+from orchestrator import classify, results
+from orchestrator.master import CTRL_OUT, PLANT_OUT
+
+
+def _rows(n_rows: int, blow_up_at: int, h: float = 0.01) -> np.ndarray:
+    """Synthetic rows: s and e oscillate and grow; from row ``blow_up_at`` on q is past the bound."""
+    rng = np.random.default_rng(7)
+    i = np.arange(n_rows)
+    data = np.zeros((n_rows, len(results.COLUMNS)))
+    cols = {n: k for k, n in enumerate(results.COLUMNS)}
+    data[:, cols["time"]] = i * h
+    data[:, cols["q1"]] = np.where(i < blow_up_at, 0.01 * i, classify.Q_BOUND * 2)
+    data[:, cols["q2"]] = np.sin(i * h)
+    data[:, cols["s1"]] = (1 + i) * 1e-3 * np.sin(3 * i) + rng.normal(size=n_rows) * 1e-4
+    data[:, cols["s2"]] = -0.5 * data[:, cols["s1"]]
+    data[:, cols["e1"]] = 1e-4 * i
+    data[:, cols["e2"]] = -2e-4 * i * np.cos(i)
+    data[100, [cols["s1"], cols["e2"]]] = 10.0      # early peaks that the tail must not see
+    return data
+
+
+def _feed(sink, data: np.ndarray) -> int:
+    """Feed rows to the sink as the master does; returns how many it took."""
+    y = (ctypes.c_double * len(PLANT_OUT))()
+    u = (ctypes.c_double * len(CTRL_OUT))()
+    for n, row in enumerate(data):
+        y[:] = list(row[1:1 + len(PLANT_OUT)])
+        u[:] = list(row[1 + len(PLANT_OUT):])
+        if not sink(float(row[0]), y, u):
+            return n + 1
+    return len(data)
+
+
+@pytest.mark.parametrize("with_file", [True, False])
+def test_tail_of_an_early_stop_equals_the_tail_of_what_ran(tmp_path, with_file):
+    data = _rows(5000, blow_up_at=3001)
+    sink = results.ResultSink(tmp_path if with_file else None, stop_time=100.0, chunk=64)
+    rows = _feed(sink, data)
+    assert rows == 3002 and sink.t_diverged == pytest.approx(30.01)
+    sink.finish(complete=True)
+    sink.tail_of_early_stop()
+    # independent: the rows as fed, tail = the last 20 % of the time that ran
+    ran = data[:rows]
+    t = ran[:, 0]
+    tail = t >= 0.8 * t[-1]
+    cols = {n: i for i, n in enumerate(results.COLUMNS)}
+    want_e = np.abs(ran[tail][:, [cols["e1"], cols["e2"]]]).max()
+    want_s = np.abs(ran[tail][:, [cols["s1"], cols["s2"]]]).max()
+    assert sink.stats.max_e == want_e
+    assert sink.stats.max_s == want_s
+    # and not the maxima over the whole run (the tail really was cut)
+    assert want_s < np.abs(ran[:, [cols["s1"], cols["s2"]]]).max() == 10.0
+    assert want_e < np.abs(ran[:, [cols["e1"], cols["e2"]]]).max() == 10.0
+    if with_file:
+        back = results.read_result(tmp_path)
+        assert len(back["time"]) == 3002
+        assert np.array_equal(back["time"], t)
+
+
+def test_memory_of_a_streamed_run_does_not_keep_rows(tmp_path):
+    sink = results.ResultSink(tmp_path, stop_time=1000.0, chunk=64)
+    _feed(sink, _rows(4000, blow_up_at=10**9))
+    assert sink._history_rows == 0            # with a CSV nothing is kept in memory
+    sink.finish(complete=True)
+    assert (tmp_path / results.RESULT).is_file()

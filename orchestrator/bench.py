@@ -754,14 +754,12 @@ def item_growth(cfg: Config) -> Dict[str, Any]:
                  "deriv_evals_per_sample": rs[0]["deriv_evals"] / ns,
                  "process_wall_s": _median([r["process_wall_s"] for r in rs])}
         summary.append(entry)
-        entry["sink_history_mb"] = _sink_history_mb(entry["rows"])
         tn = [r["cpu_us_per_sample_tenths"] for r in rs if r.get("cpu_us_per_sample_tenths")]
         entry["cpu_us_per_sample_first_tenth"] = _median([t[0] for t in tn]) if tn else None
         entry["cpu_us_per_sample_last_tenth"] = _median([t[1] for t in tn]) if tn else None
         rows.append([f"{Ts:g}", f"{stop:g}", ns, len(rs), w, entry["us_per_sample"], c, entry["cpu_us_per_sample"],
                      entry["cpu_us_per_sample_first_tenth"], entry["cpu_us_per_sample_last_tenth"],
-                     entry["deriv_evals_per_sample"], before, peak, peak - before, entry["sink_history_mb"],
-                     entry["csv_mb"]])
+                     entry["deriv_evals_per_sample"], before, peak, peak - before, entry["csv_mb"]])
     verdicts = {}
     for Ts in dict.fromkeys(e["Ts"] for e in summary):
         es = [e for e in summary if e["Ts"] == Ts]
@@ -798,7 +796,7 @@ def item_growth(cfg: Config) -> Dict[str, Any]:
                           "RSS before = VmRSS after imports and instantiation",
                           ["Ts s", "stop s", "samples", "runs", "wall s (median)", "wall us/sample",
                            "CPU s (median)", "CPU us/sample", "first tenth", "last tenth", "deriv evals/sample", "RSS before MB", "peak RSS MB",
-                           "growth MB", "sink tail rows MB", "CSV MB"], rows),
+                           "growth MB", "CSV MB"], rows),
                    _table("per Ts: CPU us/sample of the longest run / the shortest's; and the least-squares "
                           "line CPU time = fixed + per-sample x samples",
                           ["Ts s", "samples", "CPU us/sample longest/shortest", "linear", "fit: fixed s",
@@ -809,20 +807,8 @@ def item_growth(cfg: Config) -> Dict[str, Any]:
                   "wall: these runs are sequential, so other users of the machine would bend wall time; a fixed "
                   "cost per run only makes short runs dearer per sample); 'first/last tenth' = CPU us/sample over "
                   "the first and the last tenth of the run, from runner's progress hook; memory flat = peak RSS of "
-                  "the longest run at most 5 MB above the shortest's at the same Ts.",
-                  "'sink tail rows MB' = the rows results.ResultSink keeps in memory (the last HISTORY_ROWS rows, "
-                  "for the tail statistics of a run that stops early), computed, not measured: the growth of "
-                  "peak RSS follows it, and stops growing once that many rows are kept."],
+                  "the longest run at most 5 MB above the shortest's at the same Ts."],
     }
-
-
-def _sink_history_mb(rows: int) -> float:
-    """Memory of the rows results.ResultSink keeps for the tail of a run that stops early (HISTORY_ROWS at most)."""
-    from orchestrator import results
-    from orchestrator.master import COLUMNS
-    limit = getattr(results, "HISTORY_ROWS", None)
-    kept = rows if limit is None else min(rows, limit)
-    return kept * len(COLUMNS) * 8 / 2 ** 20
 
 
 def _line_fit(xs: Sequence[float], ys: Sequence[float]) -> Tuple[float, float]:

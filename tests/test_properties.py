@@ -13,10 +13,13 @@
   beyond it, a little further, NaN, +-inf): scenario.resolve refuses with a UserError
   naming section.key and the allowed range.  A J(q) that is not positive definite is
   refused naming the inertia parameters.
+* Long runs: the memory runner.simulate allocates does not grow with the run's length
+  (the cheap check; benchmarks/long_run.py runs 2000 s at Ts = 1 ms and measures RSS).
 """
 from __future__ import annotations
 
 import math
+import tracemalloc
 
 import numpy as np
 import pytest
@@ -27,6 +30,7 @@ import orch_helpers as H
 from controller import variables as cv
 from orchestrator import results, runner, scenario
 from orchestrator.errors import UserError
+from orchestrator.master import COLUMNS
 from plant import dynamics, spec
 from plant import variables as pv
 
@@ -195,3 +199,43 @@ def test_the_reused_master_still_equals_a_fresh_one(master, tmp_path, tmp_path_f
         b = runner.simulate(sc, tmp_path / "fresh", fresh)
     assert a["complete"] and b["complete"]
     assert (tmp_path / "reused" / results.RESULT).read_bytes() == (tmp_path / "fresh" / results.RESULT).read_bytes()
+
+
+# -- long runs: flat memory ----------------------------------------------------------------------
+
+ROW_BYTES = len(COLUMNS) * 8          # one result row as the sink holds it (float64)
+CHUNK = 4096                          # rows per flush (ResultSink's default)
+
+
+def _peak_bytes(sc, folder, master) -> int:
+    """Peak of Python and numpy allocations (tracemalloc) during one runner.simulate."""
+    tracemalloc.start()
+    try:
+        s = runner.simulate(sc, folder, master)
+        _, peak = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    assert s["complete"] and s["stop_reason"] == "completed", s["message"]
+    return peak
+
+
+@pytest.mark.parametrize("to_disk", [True, False], ids=["result-folder", "no-folder"])
+def test_memory_does_not_grow_with_the_length_of_the_run(to_disk, master, tmp_path, monkeypatch):
+    """20 s and 200 s at Ts = 0.01 s (2001 and 20001 rows; the Euler plant, for speed: the sink
+    does not care), after a warm-up run.  Keeping the 18000 extra rows would take 18000 * 160 B
+    = 2.9 MB more at the peak.  With a result folder the rows are streamed to disk and nothing
+    per row stays in memory: the peak must grow by less than half of that (it is nearer to not
+    growing than to keeping the rows; the peak of traced allocations varies by a few hundred kB
+    with the garbage collector's timing and with whether a run fills a 4096-row chunk).  Without
+    a folder (sweeps) the sink keeps the last HISTORY_ROWS rows for the tail of an early stop,
+    here 1024 so that both runs exceed it: the peak may grow by those rows and two chunks (the
+    kept ones, a new chunk and its copy), which is less than keeping every row."""
+    monkeypatch.setattr(results, "HISTORY_ROWS", 1024)
+    folder = (lambda name: tmp_path / name) if to_disk else (lambda name: None)
+    _peak_bytes(H.load(None, ["plant.integrator=1"], 2.0), folder("warm"), master)   # first-run imports
+    short = _peak_bytes(H.load(None, ["plant.integrator=1"], 20.0), folder("short"), master)
+    long = _peak_bytes(H.load(None, ["plant.integrator=1"], 200.0), folder("long"), master)
+    kept_rows_cost = (20001 - 2001) * ROW_BYTES
+    bound = kept_rows_cost / 2 if to_disk else (results.HISTORY_ROWS + 2 * CHUNK) * ROW_BYTES
+    assert bound < kept_rows_cost                         # the check tells keeping every row from not
+    assert long - short < bound, (short, long, bound)

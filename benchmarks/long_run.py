@@ -65,7 +65,8 @@ def run_child(stop_time: float, ts: float, fmu_dir: Path, out: Path) -> Dict[str
     done.set()
     sampler.join()
     proc.returncode = os.waitstatus_to_exitcode(status)
-    stdout, stderr = proc.stdout.read(), proc.stderr.read()
+    proc.stdout.read()
+    stderr = proc.stderr.read()
     if proc.returncode != 0:
         raise SystemExit(f"run of {stop_time} s failed ({proc.returncode}): {stderr[-2000:]}")
     summary = json.loads((out / "summary.json").read_text())

@@ -19,7 +19,7 @@ import os
 import subprocess
 import sys
 from pathlib import Path
-from typing import Callable, Dict, List, NamedTuple, Optional
+from typing import Callable, Dict, List, NamedTuple
 
 import pytest
 from fmpy.fmi1 import FMICallException
@@ -154,23 +154,34 @@ def test_fault_gives_a_non_ok_status_a_message_and_the_host_survives(fault, inst
 
 def test_messages_need_logging_on(fmus, instantiate, gs, reference):
     """pythonfmu forwards the FMU's messages only when the instance was made with loggingOn:
-    without it the status is the same and nothing is logged."""
-    import conftest
-    for model, run, status in ((P, lambda i: i.step(0.0, -1.0), DISCARD),
-                               (P, lambda i: i.slave.getReal([99999]), FATAL),
-                               (C, lambda i: i.set(q1=math.nan), FATAL)):
-        inst = conftest.Instance.__new__(conftest.Instance)
-        inst.fmu, inst.name, inst.freed = fmus[model], f"quiet_{model}_{status}", False
-        inst.messages = conftest._ROUTES.setdefault(inst.name, [])
-        inst.slave = FMU2Slave(guid=inst.fmu.md.guid, unzipDirectory=inst.fmu.unzipdir,
-                               modelIdentifier=model, instanceName=inst.name)
-        inst.slave.instantiate(loggingOn=False, callbacks=conftest._CALLBACKS)
-        init(inst)
-        with pytest.raises(FMICallException) as info:
-            run(inst)
-        assert info.value.status == status
-        assert inst.messages == []
-        inst.free(terminate=status != FATAL)
+    without it the status is the same and nothing reaches the logger."""
+    from fmpy.fmi2 import (calloc, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
+                           fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, free)
+    got: List[str] = []
+    cb = fmi2CallbackFunctions()
+    cb.logger = fmi2CallbackLoggerTYPE(lambda env, name, status, category, message: got.append(message))
+    cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+    cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+    cases = ((P, lambda s: s.doStep(0.0, -1.0), DISCARD),
+             (P, lambda s: s.getReal([99999]), FATAL),
+             (C, lambda s: s.setReal([fmus[C].variables["q1"].valueReference], [math.nan]), FATAL))
+    for logging_on in (True, False):        # True: the same logger does receive the message
+        for k, (model, run, status) in enumerate(cases):
+            md = fmus[model].md
+            slave = FMU2Slave(guid=md.guid, unzipDirectory=fmus[model].unzipdir, modelIdentifier=model,
+                              instanceName=f"log{logging_on}{k}")
+            slave.instantiate(loggingOn=logging_on, callbacks=cb)
+            slave.setupExperiment(startTime=0.0)
+            slave.enterInitializationMode()
+            slave.exitInitializationMode()
+            del got[:]
+            with pytest.raises(FMICallException) as info:
+                run(slave)
+            assert info.value.status == status
+            assert len(got) == (1 if logging_on else 0), got
+            if status != FATAL:
+                slave.terminate()
+            slave.freeInstance()
     assert healthy(instantiate, gs) == reference
 
 

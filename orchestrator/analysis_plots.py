@@ -135,10 +135,22 @@ def stability_regions(path: Path, point: Point = None) -> Path:
 
 def write_all(folder: Path, lam: float, ts: float, alpha: float, gamma: float, phi: float) -> List[Path]:
     """All three figures for one design into ``folder`` (created if missing); returns their paths."""
+    import os
+    import shutil
+    import tempfile
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     beta = alpha + gamma / phi
     point = (lam * ts, beta)
-    return [outcome_regions(folder / "outcome_regions.png", alpha, point),
-            root_locus(folder / "root_locus.png", beta, marks=(lam * ts,)),
-            stability_regions(folder / "stability_regions.png", point)]
+    # the set is written whole: drawn into a temporary folder beside, then renamed into place
+    # (a failure, e.g. a full disk, leaves the folder's figures as they were)
+    tmp = Path(tempfile.mkdtemp(prefix=".analyze-", dir=folder))
+    try:
+        drawn = [outcome_regions(tmp / "outcome_regions.png", alpha, point),
+                 root_locus(tmp / "root_locus.png", beta, marks=(lam * ts,)),
+                 stability_regions(tmp / "stability_regions.png", point)]
+        for path in drawn:
+            os.replace(path, folder / path.name)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    return [folder / path.name for path in drawn]

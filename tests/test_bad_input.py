@@ -554,6 +554,7 @@ def test_bad_fmus(command, kind, fragments, bad_fmus, tmp_path, capsys, monkeypa
         monkeypatch.setattr(cmd_run, "ensure_fmus", lambda fmu_dir, quiet: folder)
     argv, outp = _fmu_argv(command, folder, tmp_path)
     before_fmus = snapshot(folder)
+    cwd = os.getcwd()
     if kind == "class-fails-to-import":
         # pythonfmu's failing fmi2Instantiate in a fresh process, as from the shell: in a worker forked
         # from this test process (which has run FMUs of its own) that error path crashes the worker
@@ -561,6 +562,7 @@ def test_bad_fmus(command, kind, fragments, bad_fmus, tmp_path, capsys, monkeypa
     else:
         code, out, err = call(capsys, *argv)
     assert snapshot(folder) == before_fmus
+    assert os.getcwd() == cwd              # fmpy changes it to load a binary, and not back on failure
     assert_refused(code, out, err, command, fragments)
     assert not outp.exists(), snapshot(outp)
 

@@ -187,11 +187,13 @@ def test_ctrl_c_during_reproduce(group, tmp_path, fmu_dir):
 
 
 def test_ctrl_c_during_reproduce_keeps_the_finished_runs(tmp_path, fmu_dir):
-    proc, out = _reproduce(tmp_path, fmu_dir, "20")
+    proc, out = _reproduce(tmp_path, fmu_dir, "60")
     wait_until(proc, lambda: any((p / results.RESULT).exists() and (p / "arm.png").exists()
                                  for p in out.glob("runs/*")), "a run finished")
-    wait_until(proc, lambda: any(streaming(p) for p in out.glob(f"runs/*/.{results.RESULT}.part")),
-               "the next run stepping")
+    # a run that has started and not ended (60 s runs take a second or more; a short run's
+    # stream may get its rows only at the end, so its size says nothing here)
+    wait_until(proc, lambda: any((p / f".{results.RESULT}.part").exists() and not (p / results.SUMMARY).exists()
+                                 for p in out.glob("runs/*")), "another run started")
     code, stdout, stderr, took = interrupt(proc, True)
     assert code == 130 and took < PROMPT, (code, took, stderr[-2000:])
     done, stopped = _check_reproduce_folder(out)

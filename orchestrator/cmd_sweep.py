@@ -8,6 +8,8 @@ from pathlib import Path
 from orchestrator import scenario, setups
 from orchestrator.errors import UserError
 
+MAX_CELLS = 1_000_000
+
 HELP = """\
 Sweep one or two plant/controller parameters over a grid; every cell is a
 co-simulation classified as 'run' classifies it (converged, chattering,
@@ -73,6 +75,17 @@ def run(args: argparse.Namespace) -> int:
     unknown = set(args.log) - {a.name for a in axes}
     if unknown:
         raise UserError(f"--log {', '.join(sorted(unknown))}: not a swept parameter")
+    fixed = dict(s.split("=", 1) for s in setups.overrides(args.setup))
+    for text in args.sets:
+        key, _, value = (x.strip() for x in text.partition("="))
+        if key in fixed and scenario.parse_set(text)[2] != scenario.parse_set(f"{key}={fixed[key]}")[2]:
+            raise UserError(f"--set {text} conflicts with --setup {args.setup}, which sets {key}={fixed[key]}; "
+                            f"choose the setup that has it ({', '.join(setups.NAMES)})")
+    n_cells = 1
+    for a in axes:
+        n_cells *= len(a.values)
+    if n_cells > MAX_CELLS:
+        raise UserError(f"the grid has {n_cells:.3g} cells, more than {MAX_CELLS}: use fewer points")
     sets = list(args.sets) + setups.overrides(args.setup)
     base = scenario.load(args.scenario, sets)
     # validate the grid's corners against the scenario before any FMU is touched
@@ -80,9 +93,8 @@ def run(args: argparse.Namespace) -> int:
         scenario.resolve(sweep.cell_data(base.as_dict(), cell["values"]))
     out = args.out or Path("results") / f"sweep-{base.name}-{args.setup}"
     paths = default_paths(ensure_fmus(args.fmus, args.quiet))
-    for path in paths.values():
-        if not path.is_file():
-            raise UserError(f"FMU {path} does not exist (run 'scara-cosim build')")
+    from orchestrator.master import Master
+    Master(paths["ScaraPlant"], paths["DsmcController"], echo=lambda line: None).close()  # refuse bad FMUs now
     try:
         sw = sweep.sweep(out, axes, base, args.setup, (str(paths["ScaraPlant"]), str(paths["DsmcController"])),
                          workers=args.workers, scheduler=args.scheduler, resume=args.resume,

@@ -43,6 +43,7 @@ SWEEP_META = "sweep.json"
 FORMAT_VERSION = 1
 RESULT_FIELDS = ("outcome", "max_abs_e_tail", "max_abs_s_tail", "t_diverged", "wall_time_s",
                  "stop_time", "status", "attempts", "error")
+MAX_COUNT = 100_000                         # points per axis
 KILL_HOOK = "SCARA_COSIM_TEST_KILL_CELL"   # tests: "ID:MARKERFILE" makes the worker die once on cell ID
 
 
@@ -87,6 +88,8 @@ def parse_grid(text: str, log_names: Iterable[str] = ()) -> Axis:
     except (ValueError, IndexError):
         raise UserError(f"--grid {text!r}: the range must be START:STOP:COUNT with numbers and an "
                         f"integer COUNT, e.g. 0.005:0.2:40") from None
+    if count > MAX_COUNT:
+        raise UserError(f"--grid {text!r}: COUNT = {count} is more than {MAX_COUNT} points per axis")
     if not (math.isfinite(start) and math.isfinite(stop)) or count < 1:
         raise UserError(f"--grid {text!r}: START and STOP must be finite and COUNT >= 1")
     log = f"{section}.{key}" in set(log_names)

@@ -234,9 +234,6 @@ WRONG_GUID = pytest.mark.xfail(strict=True, reason=(
     "not detectable: pythonfmu's fmi2Instantiate ignores the GUID it is given (FMI 2.0 says the FMU "
     "should refuse a wrong one), and the content GUID cannot be recomputed from the archive; it needs "
     "the build to record the GUID where the orchestrator can compare it (reported)"))
-SWEEP_FMUS = pytest.mark.xfail(strict=True, reason=(
-    "sweep only checks that the FMU files exist: with a corrupt one every cell is 'failed' with the "
-    "refusal and the command exits 0 (orchestrator/cmd_sweep.py, reported)"))
 
 
 @pytest.fixture(scope="module")
@@ -539,8 +536,6 @@ def _fmu_matrix():
             marks = []
             if kind == "wrong-guid":
                 marks.append(WRONG_GUID)
-            elif command == "sweep" and kind != "missing":
-                marks.append(SWEEP_FMUS)
             cases.append(pytest.param(command, kind, fragments, marks=marks, id=f"{command}-{kind}"))
     return cases
 

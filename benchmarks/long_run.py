@@ -33,16 +33,7 @@ from typing import Any, Dict, List
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-
-def _rss_kib(pid: int) -> int:
-    try:
-        with open(f"/proc/{pid}/status") as fh:
-            for line in fh:
-                if line.startswith("VmRSS:"):
-                    return int(line.split()[1])
-    except OSError:
-        pass
-    return 0
+from orchestrator.bench import vm_rss_kb  # noqa: E402
 
 
 def run_child(stop_time: float, ts: float, fmu_dir: Path, out: Path) -> Dict[str, Any]:
@@ -56,7 +47,7 @@ def run_child(stop_time: float, ts: float, fmu_dir: Path, out: Path) -> Dict[str
 
     def sample() -> None:
         while not done.wait(0.5):
-            samples.append((time.perf_counter() - t0, _rss_kib(proc.pid)))
+            samples.append((time.perf_counter() - t0, vm_rss_kb(proc.pid)))
 
     sampler = threading.Thread(target=sample, daemon=True)
     sampler.start()

@@ -638,9 +638,10 @@ def item_solve_ivp(cfg: Config) -> Dict[str, Any]:
 
 
 # -- 4. cost growth ------------------------------------------------------------------
-def _vm_rss_kb() -> int:
+def vm_rss_kb(pid: "int | str" = "self") -> int:
+    """Resident set size [KiB] of process ``pid`` now (Linux /proc; 0 where unavailable)."""
     try:
-        with open("/proc/self/status") as fh:
+        with open(f"/proc/{pid}/status") as fh:
             for line in fh:
                 if line.startswith("VmRSS:"):
                     return int(line.split()[1])
@@ -675,7 +676,7 @@ def growth_child(Ts: float, stop: float, fmu_dir: Path, folder: Path, out: Path)
     if hook:
         runner._progress = lambda stop_time, name: _Marks()
     with Master(paths["ScaraPlant"], paths["DsmcController"], echo=_quiet) as master:
-        rss0 = _vm_rss_kb()
+        rss0 = vm_rss_kb()
         c0, t0 = time.process_time(), time.perf_counter()
         s = runner.simulate(sc, folder, master, progress_bar=hook)
         wall, cpu = time.perf_counter() - t0, time.process_time() - c0

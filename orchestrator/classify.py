@@ -7,16 +7,19 @@ Thresholds (also written into every summary.json):
   growing through the tail: its maximum over the last 10 % of the run is more
   than GROWTH times that over the 10 % before, and above phi.
 * chattering: over the last 20 % of the run (the tail) s1 or s2 changes sign
-  at least MIN_SIGN_CHANGES times, and at least once every 1/MIN_SIGN_RATE
-  samples (a switching at the sampling rate, not a smooth residual that follows
-  the reference, which changes sign twice per reference period however long the
-  run), at a non-decaying amplitude: the maximum of |s| over the last 10 % is at
+  at least MIN_SIGN_CHANGES times, at least once every 1/MIN_SIGN_RATE samples
+  and at least REF_FACTOR times as often as a signal at the reference frequency
+  does (2 omega/2pi per second): a switching of the loop's own, not the smooth
+  residual that follows the reference and its harmonics in a stable loop, which
+  changes sign a fixed number of times per reference period however long the
+  run and however few samples a period has; at a non-decaying amplitude: the maximum of |s| over the last 10 % is at
   least DECAY_RATIO of that over the 10 % before, and at least FLOOR_PHI * phi
   (so rounding noise about s = 0 is not chattering).
 * converged: everything else (s settles inside the layer, the error decays).
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Dict, Tuple
 
@@ -27,6 +30,7 @@ S_BOUND = 1.0e3         # rad/s
 GROWTH = 3.0
 MIN_SIGN_CHANGES = 10
 MIN_SIGN_RATE = 0.1     # sign changes per sample
+REF_FACTOR = 4.0        # sign changes per second, over those of the reference (omega / pi)
 DECAY_RATIO = 0.5
 FLOOR_PHI = 1e-3
 TAIL = 0.2              # fraction of the run that is the tail
@@ -38,6 +42,7 @@ def thresholds() -> Dict[str, float]:
     """The classifier's constants, for summary.json."""
     return {"q_bound_rad": Q_BOUND, "s_bound_rad_per_s": S_BOUND, "growth": GROWTH,
             "min_sign_changes": MIN_SIGN_CHANGES, "min_sign_changes_per_sample": MIN_SIGN_RATE,
+            "min_sign_changes_over_reference": REF_FACTOR,
             "decay_ratio": DECAY_RATIO,
             "floor_phi": FLOOR_PHI, "tail_fraction": TAIL}
 
@@ -88,16 +93,19 @@ class TailStats:
                 self._last_sign[name] = float(sg[-1])
 
 
-def classify(stats: TailStats, phi: float, Ts: float, bound_passed: bool) -> str:
-    """The outcome from the tail statistics; ``phi`` [rad/s] is the boundary layer, ``Ts`` [s] the sampling period."""
+def classify(stats: TailStats, phi: float, Ts: float, bound_passed: bool, omega_ref: float = 0.0) -> str:
+    """The outcome from the tail statistics; ``phi`` [rad/s] is the boundary layer, ``Ts`` [s] the
+    sampling period, ``omega_ref`` [rad/s] the reference's angular frequency."""
     if bound_passed:
         return "diverged"
     a1, a2 = stats.max_s_first, stats.max_s_last
     if a2 > GROWTH * a1 and a2 > phi:
         return "diverged"
     changes = max(stats.sign_changes.values())
-    samples = max(1.0, (stats.t_last - stats.t_tail) / Ts)
+    duration = max(stats.t_last - stats.t_tail, Ts)
+    samples = duration / Ts
     if (changes >= MIN_SIGN_CHANGES and changes >= MIN_SIGN_RATE * samples
+            and changes >= REF_FACTOR * abs(omega_ref) / math.pi * duration
             and a2 >= DECAY_RATIO * a1 and a2 >= FLOOR_PHI * phi):
         return "chattering"
     return "converged"

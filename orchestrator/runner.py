@@ -122,7 +122,7 @@ def _summary(sc: Scenario, master: Master, sink: results.ResultSink, info: Optio
     elif info.stop_reason == "fmu_error":
         outcome, complete, reason, t_end, message = None, False, "fmu_error", info.t_end, info.message
     else:
-        outcome = classify.classify(st, sc.controller["phi"], sc.Ts, diverged)
+        outcome = classify.classify(st, sc.controller["phi"], sc.Ts, diverged, sc.controller["ref_omega"])
         complete, reason, t_end, message = True, "diverged" if diverged else "completed", info.t_end, ""
     simulated = t_end if t_end else 0.0
     return {

@@ -61,6 +61,14 @@ _WRITE_ERRORS = {errno.ENOSPC: "free some space or choose another output folder"
                  errno.EPERM: "choose a writable output folder"}
 
 
+def add_fmus_argument(p: argparse.ArgumentParser) -> None:
+    """The --fmus DIR option that every command driving the FMUs shares."""
+    from pathlib import Path
+    p.add_argument("--fmus", type=Path, metavar="DIR",
+                   help="folder with ScaraPlant.fmu and DsmcController.fmu (default: the project's fmus/, "
+                        "built when missing or older than their sources)")
+
+
 def make_parser() -> argparse.ArgumentParser:
     """The full parser, every subcommand registered."""
     parser = _Parser(prog="scara-cosim", description=DESCRIPTION,

@@ -6,6 +6,7 @@ import json
 import sys
 from pathlib import Path
 
+from orchestrator.cli import add_fmus_argument
 from orchestrator.errors import UserError
 
 ITEMS = ("overhead", "libcosim", "solve_ivp", "growth", "sweep", "startup")   # = bench.ITEMS
@@ -37,9 +38,7 @@ def register(sub) -> None:
     p.add_argument("--markdown", type=Path, metavar="FILE",
                    help="also write the table and the machine into FILE (the generated block between its "
                         "bench markers is replaced, the rest of the file kept), e.g. docs/benchmarks.md")
-    p.add_argument("--fmus", type=Path, metavar="DIR",
-                   help="folder with ScaraPlant.fmu and DsmcController.fmu (default: the project's fmus/, "
-                        "built when missing or stale)")
+    add_fmus_argument(p)
     p.add_argument("--no-details", action="store_true", help="print the summary table only")
     p.set_defaults(func=run)
 

@@ -6,6 +6,7 @@ import sys
 from pathlib import Path
 
 from orchestrator import scenario
+from orchestrator.cli import add_fmus_argument
 
 HELP = """\
 Write the co-simulated system of one scenario as an SSP 1.0 package (System
@@ -41,9 +42,7 @@ def register(sub) -> None:
                    help="override one value, e.g. --set controller.lambda=10 (repeatable)")
     p.add_argument("--out", type=Path, metavar="FILE.ssp",
                    help="the package to write (default: <scenario name>.ssp in the current folder)")
-    p.add_argument("--fmus", type=Path, metavar="DIR",
-                   help="folder with ScaraPlant.fmu and DsmcController.fmu (default: the project's fmus/, "
-                        "built when missing or stale)")
+    add_fmus_argument(p)
     p.add_argument("--quiet", action="store_true", help="print nothing but errors")
     p.set_defaults(func=run)
 

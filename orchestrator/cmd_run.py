@@ -6,6 +6,7 @@ import sys
 from pathlib import Path
 
 from orchestrator import build, scenario
+from orchestrator.cli import add_fmus_argument
 from orchestrator.errors import UserError
 
 HELP = """\
@@ -39,9 +40,7 @@ def register(sub) -> None:
     p.add_argument("--out", type=Path, metavar="DIR", help="result folder (default: results/<scenario name>/)")
     p.add_argument("--no-plots", action="store_true", help="do not write the figures")
     p.add_argument("--quiet", action="store_true", help="print nothing but errors; no progress bar")
-    p.add_argument("--fmus", type=Path, metavar="DIR",
-                   help=f"folder with ScaraPlant.fmu and DsmcController.fmu (default: {build.DEFAULT_OUT}, "
-                        f"built when missing or stale)")
+    add_fmus_argument(p)
     p.add_argument("--engine", choices=("fmpy", "libcosim"), default="fmpy",
                    help="FMI master: fmpy = this project's master (Gauss-Seidel or Jacobi, default); "
                         "libcosim = the Open Simulation Platform's fixed-step master through the exported "

@@ -6,6 +6,7 @@ import sys
 from pathlib import Path
 
 from orchestrator import scenario, setups
+from orchestrator.cli import add_fmus_argument
 from orchestrator.errors import UserError
 
 MAX_CELLS = 1_000_000
@@ -50,9 +51,7 @@ def register(sub) -> None:
     g.add_argument("--scheduler", metavar="ADDRESS", help="run on the Dask cluster at ADDRESS (tcp://HOST:PORT)")
     p.add_argument("--out", type=Path, metavar="DIR", help="sweep folder")
     p.add_argument("--resume", action="store_true", help="complete an interrupted sweep in DIR")
-    p.add_argument("--fmus", type=Path, metavar="DIR",
-                   help="folder with ScaraPlant.fmu and DsmcController.fmu (default: fmus/, built when "
-                        "missing or stale)")
+    add_fmus_argument(p)
     p.add_argument("--no-reuse", action="store_true",
                    help="re-instantiate the FMUs for every cell (slower; for benchmarks)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")

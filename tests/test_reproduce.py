@@ -74,7 +74,6 @@ def test_report_states_each_disagreement(report):
 
 
 def test_energy_never_rises(report):
-    fmu = report.parent  # unused; the check runs on the project's FMUs
     from orchestrator.fmu_files import default_paths
     check = energy.energy_check(default_paths()["ScaraPlant"], stop_time=25.0)
     assert check["monotone"], check["max_rise"]

@@ -140,6 +140,11 @@ def build_all(out: Path = DEFAULT_OUT, postprocess: Optional[PostProcess] = None
 def _build_one(model: str, bid: str, out: Path, postprocess: Optional[PostProcess] = None) -> Built:
     from pythonfmu.builder import FmuBuilder
 
+    if not FmuBuilder.has_binary():
+        import pythonfmu
+        raise BuildError(f"pythonfmu at {Path(pythonfmu.__file__).parent} has no FMU binary for this platform "
+                         f"(is it a copy bundled in an FMU that was loaded first?): install pythonfmu")
+
     mods = RUNTIME[model]
     names = [bundled_name(p, m, bid) for p, m in mods]
     with tempfile.TemporaryDirectory(prefix="scara_build_") as tmp:

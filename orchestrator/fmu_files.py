@@ -100,6 +100,10 @@ def _archive_problem(path: Path, md) -> Optional[str]:
 def open_fmu(path: Path, model: str, required: Iterable[str]) -> FmuFile:
     """Read and extract the FMU at ``path``, checking that it is the ``model`` FMU with ``required`` variables."""
     from fmpy import read_model_description
+    # An FMU run in this process imports ``pythonfmu`` from its own resources unless the installed
+    # package is imported first; that bundled copy has no FMU binaries, so a later build in the same
+    # process would write FMUs without them.  Import the installed one before any FMU is loaded.
+    import pythonfmu  # noqa: F401
 
     path = Path(path)
     if not path.is_file():

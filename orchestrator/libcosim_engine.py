@@ -154,20 +154,20 @@ class _Samples:
         if not self.obs.start_time_series(slave, vr, CosimVariableType(kind)):
             raise RuntimeError(f"libcosim: cannot observe variable {vr} of slave {slave}: {_last_error()}")
 
-    def reals(self, slave: int, vr: int, from_step: int, out) -> int:
-        """Fill ``out`` (c_double array) with samples from ``from_step`` on; returns how many; steps in self.steps."""
-        n = self._real(self.obs.ptr(), ctypes.c_int(slave), ctypes.c_uint32(vr), ctypes.c_int64(from_step),
-                       ctypes.c_size_t(min(len(out), self.n)), out, self.steps, self.times)
+    def _samples(self, fn, slave: int, vr: int, from_step: int, out) -> int:
+        n = fn(self.obs.ptr(), ctypes.c_int(slave), ctypes.c_uint32(vr), ctypes.c_int64(from_step),
+               ctypes.c_size_t(min(len(out), self.n)), out, self.steps, self.times)
         if n < 0:
             raise RuntimeError(f"libcosim: cannot read samples of variable {vr} of slave {slave}: {_last_error()}")
         return int(n)
 
+    def reals(self, slave: int, vr: int, from_step: int, out) -> int:
+        """Fill ``out`` (c_double array) with samples from ``from_step`` on; returns how many; steps in self.steps."""
+        return self._samples(self._real, slave, vr, from_step, out)
+
     def integers(self, slave: int, vr: int, from_step: int, out) -> int:
-        n = self._int(self.obs.ptr(), ctypes.c_int(slave), ctypes.c_uint32(vr), ctypes.c_int64(from_step),
-                      ctypes.c_size_t(min(len(out), self.n)), out, self.steps, self.times)
-        if n < 0:
-            raise RuntimeError(f"libcosim: cannot read samples of variable {vr} of slave {slave}: {_last_error()}")
-        return int(n)
+        """As ``reals``, for an Integer variable (``out`` a c_int32 array)."""
+        return self._samples(self._int, slave, vr, from_step, out)
 
 
 @dataclass

@@ -13,7 +13,6 @@ import datetime
 import html
 import importlib
 import io
-import math
 import os
 import platform
 from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -32,9 +31,7 @@ def _scenario(name: str, setup: str, stop_time: Optional[float]) -> scenario.Sce
     sets = setups.overrides(setup)
     sc = scenario.load(name, sets)
     if stop_time is not None:
-        Ts = sc.Ts
-        n = max(1, math.ceil(stop_time / Ts - 1e-9))
-        sc = scenario.load(name, sets + [f"experiment.stop_time={n * Ts!r}"])
+        sc = scenario.load(name, sets + [f"experiment.stop_time={scenario.whole_samples(stop_time, sc.Ts)!r}"])
     return sc
 
 
@@ -52,12 +49,11 @@ def _init_worker(plant_fmu: str, ctrl_fmu: str) -> None:
     sweep._init_worker(plant_fmu, ctrl_fmu, True)
 
 
-def _run_one(name: str, setup: str, stop_time: Optional[float], folder: str) -> Dict[str, Any]:
+def _run_one(sc: scenario.Scenario, folder: str) -> Dict[str, Any]:
     """Worker: one scenario in one setup, with its figures."""
     from orchestrator import master, plots, runner, sweep
     if master.interrupt_pending():
         raise KeyboardInterrupt
-    sc = _scenario(name, setup, stop_time)
     summary = runner.simulate(sc, Path(folder), sweep._master())
     if summary["rows"] > 1:
         plots.plot_folder(Path(folder))
@@ -95,8 +91,7 @@ def reproduce(out: Path, stop_time: Optional[float], workers: int, fmus: Tuple[s
     importlib.import_module("orchestrator.sweep")     # before the workers fork (see below)
     from plant import variables as plant_vars
     tasks = [(name, setup) for name in SCENARIOS for setup in setups.NAMES]
-    for name, setup in tasks:
-        _scenario(name, setup, stop_time)
+    scs = {task: _scenario(*task, stop_time) for task in tasks}    # refused here, before anything is written
     open_fmu(Path(fmus[0]), "ScaraPlant", plant_vars.ROWS.keys())
     open_fmu(Path(fmus[1]), "DsmcController", controller_vars.ROWS.keys())
     created = [p for p in (out / "runs", out) if not p.exists()]
@@ -116,7 +111,7 @@ def reproduce(out: Path, stop_time: Optional[float], workers: int, fmus: Tuple[s
         # the workers are forked during the first submit: with Ctrl-C deferred, they are born with the
         # deferring handler (and with sweep imported), so no Ctrl-C reaches one before _init_worker ran
         with master.deferred_interrupts():
-            futs = {pool.submit(_run_one, name, setup, stop_time, str(runs_dir / f"{name}-{setup}")): (name, setup)
+            futs = {pool.submit(_run_one, scs[(name, setup)], str(runs_dir / f"{name}-{setup}")): (name, setup)
                     for name, setup in tasks}
         for fut in as_completed(futs):
             summaries[futs[fut]] = fut.result()
@@ -139,8 +134,7 @@ def reproduce(out: Path, stop_time: Optional[float], workers: int, fmus: Tuple[s
         bar.close()
     analysis_plots.root_locus(out / "root_locus.png")
     rows = []
-    for name, setup in tasks:
-        sc = _scenario(name, setup, stop_time)
+    for (name, setup), sc in scs.items():
         rows.append(_row(sc, setup, summaries[(name, setup)], _predict(sc), runs_dir / f"{name}-{setup}", out))
     _write_tables(out, rows)
     _write_reports(out, rows, check, stop_time)

@@ -208,6 +208,11 @@ def _check_experiment(sc: Scenario) -> None:
                         f"of controller.Ts = {sc.controller['Ts']!r} s")
 
 
+def whole_samples(stop_time: float, Ts: float) -> float:
+    """``stop_time`` [s] rounded up to a whole number (at least one) of samples of ``Ts`` [s]."""
+    return max(1, math.ceil(stop_time / Ts - 1e-9)) * Ts
+
+
 def parse_set(text: str) -> Tuple[str, str, Any]:
     """``SECTION.KEY=VALUE`` -> (section, key, value); VALUE is read as TOML, else as text."""
     if "=" not in text or "." not in text.split("=", 1)[0]:

@@ -119,9 +119,8 @@ def cell_data(base: Dict[str, Dict[str, Any]], values: Dict[str, float]) -> Dict
     for name, v in values.items():
         section, key = name.split(".", 1)
         data[section][key] = v
-    Ts = data["controller"]["Ts"]
-    n = max(1, math.ceil(data["experiment"]["stop_time"] / Ts - 1e-9))
-    data["experiment"]["stop_time"] = n * Ts
+    data["experiment"]["stop_time"] = scenario.whole_samples(data["experiment"]["stop_time"],
+                                                             data["controller"]["Ts"])
     return data
 
 

@@ -130,11 +130,11 @@ def plot_map(folder: Path) -> Path:
     return path
 
 
-_UNITS = {"controller.Ts": "s", "controller.lambda": "1/s", "controller.phi": "rad/s", "controller.gamma": "rad/s"}
-
-
 def _label(name: str) -> str:
-    unit = _UNITS.get(name)
+    """Axis label with the parameter's unit from its FMU's variable table."""
+    from orchestrator.scenario import FMU_TABLES
+    section, key = name.split(".", 1)
+    unit = FMU_TABLES[section].ROWS[key].unit
     return f"{name} [{unit}]" if unit else name
 
 

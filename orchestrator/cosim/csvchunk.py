@@ -16,8 +16,9 @@ import numpy as np
 
 try:
     import orjson
+    HAVE_ORJSON = True
 except ImportError:              # pragma: no cover - a declared dependency; the slow path still writes
-    orjson = None
+    HAVE_ORJSON = False
 
 _LINE: Dict[int, str] = {}
 
@@ -44,14 +45,14 @@ def format_rows(block: np.ndarray) -> bytes:
     """CSV lines (comma-separated, "\\n"-terminated) for the rows of a 2-D float array."""
     if block.shape[0] == 0:
         return b""
-    if orjson is None:
+    if not HAVE_ORJSON:
         return _percent_rows(block)
     finite = np.isfinite(block).all(axis=1)
     if finite.all():
         return orjson.dumps(block.tolist())[2:-2].replace(b"],[", b"\n") + b"\n"
     out = []
     start = 0
-    bad = np.flatnonzero(~finite)
+    bad = np.flatnonzero(~finite).tolist()        # Python ints, like start
     for i in bad:                                  # finite runs via orjson, the odd rows via %.17g
         if i > start:
             out.append(format_rows(block[start:i]))

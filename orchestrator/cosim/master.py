@@ -39,7 +39,7 @@ import os
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable, Dict, List, Optional, Tuple, cast
+from typing import Any, Callable, Dict, List, Optional, Tuple, cast
 
 from scara_cosim.controller import variables as controller_vars
 from scara_cosim.cosim import fractional
@@ -160,7 +160,7 @@ class _Slave:
     def last_message(self) -> str:
         return self.messages[-1] if self.messages else "(the FMU logged no message)"
 
-    def set_start_values(self, values: Dict[str, object], table) -> None:
+    def set_start_values(self, values: Dict[str, Any], table) -> None:
         rows = spec.by_name(table)
         reals: List[Tuple[int, float]] = []
         ints: List[Tuple[int, int]] = []
@@ -356,6 +356,7 @@ class Master:
                     inst.slave.setReal(list(self.vr_plant_dist), list(self.u_dist))
                 inst.slave.exitInitializationMode()
                 if inst is dist:
+                    assert self.vr_dist_out is not None          # set with the disturbance FMU
                     self.u_dist[:] = inst.slave.getReal(list(self.vr_dist_out))
             phase = "stepping"
             get_p, set_p, step_p = (_checked(plant.slave, f) for f in ("fmi2GetReal", "fmi2SetReal", "fmi2DoStep"))

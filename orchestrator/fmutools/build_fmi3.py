@@ -29,7 +29,7 @@ import tempfile
 import uuid
 import xml.etree.ElementTree as ET
 from pathlib import Path
-from typing import Any, Dict, List, Optional, Tuple
+from typing import Any, Dict, List, Optional, Tuple, cast
 
 from scara_cosim import atomic
 from scara_cosim.fmutools import build
@@ -134,7 +134,7 @@ def _build_one(model: str, bid: str, out: Path, postprocess) -> build.Built:
         entries = postprocess(model, entries)
     md = complete_model_description(entries["modelDescription.xml"], model, entries)
     entries["modelDescription.xml"] = md
-    token = ET.fromstring(md).get("instantiationToken")
+    token = cast(str, ET.fromstring(md).get("instantiationToken"))   # written just above
     target = out / f"{model}.fmu"
     atomic.write_zip(target, entries)
     return build.Built(model, target, token)
@@ -155,7 +155,7 @@ def complete_model_description(xml: bytes, model: str, entries: Dict[str, bytes]
     root.set("description", variables.DESCRIPTION)
     root.set("version", build._version())
     root.set("author", "scara-cosim")
-    cs = root.find("CoSimulation")
+    cs = cast(ET.Element, root.find("CoSimulation"))            # pythonfmu3 writes these elements
     cs.set("canHandleVariableCommunicationStepSize", "true")     # pythonfmu3 0.3.4 writes a stray value
     used = sorted({v.unit for v in variables.TABLE if v.unit} | {"s"})   # "s": the variable time
     units = ET.Element("UnitDefinitions")
@@ -164,9 +164,9 @@ def complete_model_description(xml: bytes, model: str, entries: Dict[str, bytes]
         ET.SubElement(unit, "BaseUnit", {k: str(v) for k, v in build._UNITS[name].items()})
     root.insert(list(root).index(cs) + 1, units)
     vr: Dict[str, str] = {}
-    for sv in root.find("ModelVariables"):
-        name = sv.get("name")
-        vr[name] = sv.get("valueReference")
+    for sv in cast(ET.Element, root.find("ModelVariables")):
+        name = cast(str, sv.get("name"))                          # required attributes (FMI 3.0)
+        vr[name] = cast(str, sv.get("valueReference"))
         if sv.get("causality") == "independent":
             continue
         row = rows[name]
@@ -182,7 +182,7 @@ def complete_model_description(xml: bytes, model: str, entries: Dict[str, bytes]
         raise build.BuildError(f"{model}: variables missing from the built FMU: {sorted(missing)}")
     feed = getattr(variables, "FEEDTHROUGH", ())
     inputs = " ".join(vr[n] for n in variables.INPUTS)
-    structure = root.find("ModelStructure")
+    structure = cast(ET.Element, root.find("ModelStructure"))
     for child in list(structure):
         structure.remove(child)
     for name in variables.OUTPUTS:

@@ -44,7 +44,7 @@ import sys
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Callable, Dict, List, Optional
+from typing import TYPE_CHECKING, Any, Callable, Dict, List, Optional, cast
 
 from scara_cosim.controller import variables as controller_vars
 from scara_cosim.cosim.classify import Q_BOUND, S_BOUND
@@ -295,9 +295,10 @@ def record(system: System, timing: ssp.Timing, Ts: float,
         obs.watch(system.plant, vr, _REAL)
     for vr in cvr:
         obs.watch(system.controller, vr, _REAL)
+    dist = cast(int, system.disturbance)     # read only for dvr's variables, which exist only with one
     dvr = [] if system.disturbance is None else [system.disturbance_vr[n] for n in DIST_OUT]
     for vr in dvr:
-        obs.watch(system.disturbance, vr, _REAL)
+        obs.watch(dist, vr, _REAL)
     y = (ctypes.c_double * len(PLANT_OUT))()
     u = (ctypes.c_double * (len(CTRL_OUT) + len(DIST_OUT)))()
     pcols = [(ctypes.c_double * buf)() for _ in pvr]
@@ -320,7 +321,7 @@ def record(system: System, timing: ssp.Timing, Ts: float,
                     raise RuntimeError(f"libcosim observer: plant samples of steps {row}..{row + count - 1} "
                                        f"missing (got {n})")
             for vr, col in zip(dvr, dcols):    # the disturbance steps with the plant
-                n = samples.reals(system.disturbance, vr, row, col)
+                n = samples.reals(dist, vr, row, col)
                 if n < count or samples.steps[0] != row:
                     raise RuntimeError(f"libcosim observer: disturbance samples of steps {row}..{row + count - 1} "
                                        f"missing (got {n})")

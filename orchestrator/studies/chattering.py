@@ -81,6 +81,7 @@ def chattering_study(out: Optional[Path], fmu_dir: Path, stop_time: float = 20.0
                          "max_abs_e": max(m.max_e), "sign_changes_per_sample": m.sign_rate,
                          "verdict": verdict(m.outcome, m.outside), "thesis_reports": thesis})
             if keep:
+                assert m.rows is not None            # runner.run keeps them when asked to
                 t = m.rows[:, robust_runs.C["time"]]
                 traces.append({"label": f"{design}, {setup} setup, {label}: {rows[-1]['verdict']} "
                                         f"({m.outside:.0%} of the tail outside the layer)",

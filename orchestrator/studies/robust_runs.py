@@ -130,8 +130,8 @@ def progress_line(quiet: bool) -> Callable[[int, int, str], None]:
 def log_grid(spec: str, what: str, minimum_decades: float = 0.0) -> List[float]:
     """``START:STOP:COUNT`` -> COUNT values spaced logarithmically, both ends included."""
     try:
-        start, stop, count = spec.split(":")
-        start, stop, count = float(start), float(stop), int(count)
+        a, b, c = spec.split(":")
+        start, stop, count = float(a), float(b), int(c)
     except ValueError:
         raise UserError(f"{what} {spec!r} must be START:STOP:COUNT with numbers and an integer COUNT, "
                         f"e.g. 0.005:0.1:9") from None

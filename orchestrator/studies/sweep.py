@@ -28,7 +28,7 @@ from collections import deque
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
-from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple, cast
+from typing import Any, Callable, Dict, List, Optional, Sequence, TextIO, Tuple, cast
 
 from scara_cosim.cosim import scenario
 from scara_cosim.errors import UserError
@@ -166,12 +166,13 @@ class Sweep:
         if stop_rule is not None:
             self.meta["stop_rule"] = stop_rule
         self.done: Dict[int, Dict[str, Any]] = {}
-        self._fh = None
+        self._fh: Optional[TextIO] = None
         if self.folder is not None:
             self._open(resume)
 
     def _open(self, resume: bool) -> None:
         from scara_cosim.cosim import results, runner
+        assert self.folder is not None           # only a sweep with a folder opens one
         runner.prepare_folder(self.folder)
         meta_path, csv_path = self.folder / SWEEP_META, self.folder / SWEEP_CSV
         if csv_path.exists() or meta_path.exists():
@@ -195,6 +196,7 @@ class Sweep:
 
     def _rewrite(self) -> None:
         from scara_cosim.cosim import results
+        assert self.folder is not None           # only a sweep with a folder rewrites one
         buf = io.StringIO()
         w = csv.DictWriter(buf, fieldnames=self.columns, extrasaction="ignore", lineterminator="\n")
         w.writeheader()
@@ -357,7 +359,7 @@ def run_dask(base, cells: List[Dict[str, Any]], fmus: Tuple[str, str], address: 
     except (OSError, TimeoutError, ValueError) as exc:
         raise UserError(f"--scheduler {address}: cannot connect to a Dask scheduler there ({exc})") from None
     try:
-        blobs = (Path(fmus[0]).read_bytes(), Path(fmus[1]).read_bytes())
+        blobs: Tuple[bytes, ...] = (Path(fmus[0]).read_bytes(), Path(fmus[1]).read_bytes())
         if base.get("disturbance") is not None:            # the third FMU travels only when needed
             blobs += (Path(disturbance_beside(fmus[1]) or Path(fmus[1]).parent / "TorqueDisturbance.fmu").read_bytes(),)
         sent = client.scatter(blobs, broadcast=True, hash=True)

@@ -18,6 +18,11 @@ from pathlib import Path
 
 import orch_helpers as H
 
+try:
+    import tomllib
+except ImportError:                     # Python < 3.11
+    import tomli as tomllib
+
 # pyproject.toml [tool.setuptools.package-dir]: these subpackages live in their own folders, the rest
 # of scara_cosim in orchestrator/
 FOLDERS = {"plant": "plant", "controller": "controller"}
@@ -59,6 +64,15 @@ def test_mypy_is_clean(tmp_path):
     r = _run([sys.executable, "-m", "mypy", "--config-file", str(H.ROOT / "pyproject.toml"),
               "--cache-dir", str(tmp_path / "cache"), "-p", "scara_cosim"], env=env)
     assert r.returncode == 0, f"mypy found type errors:\n{repository_paths(r.stdout + r.stderr, pkg)}"
+
+
+def test_no_module_is_exempt_from_mypy():
+    """Every module of the package is checked: no override in [tool.mypy] switches a module's errors off
+    (issue 18: the public API at --strict, "the rest at the default level")."""
+    mypy = tomllib.loads((H.ROOT / "pyproject.toml").read_text())["tool"]["mypy"]
+    exempt = [o["module"] for o in mypy.get("overrides", []) if o.get("ignore_errors")]
+    assert not mypy.get("ignore_errors"), "pyproject.toml [tool.mypy] sets ignore_errors for every module"
+    assert not exempt, f"pyproject.toml exempts these modules from mypy (ignore_errors): {exempt}"
 
 
 def test_the_link_tree_is_the_package_and_reports_name_repository_files(tmp_path):

@@ -14,8 +14,12 @@ fresh worker; a cell that kills its worker again is marked ``failed`` and the
 sweep goes on.
 
 Dask (``scheduler`` address): the two FMU files travel to the workers with the
-tasks (scattered once, as bytes) and are extracted there into the cache, so a
-worker needs the scara-cosim package installed but no built FMUs.
+tasks (sent once, as the bytes of one task that returns them) and are extracted
+there into the cache, so a worker needs the scara-cosim package installed but no
+built FMUs.  Not scattered: scattered data has no task to recompute it, so Dask
+loses it for good when the workers holding it die (and its memory manager drops
+the replicas a broadcast made); the task's copy is recomputed from the bytes the
+scheduler keeps with it.
 """
 from __future__ import annotations
 
@@ -121,6 +125,11 @@ def run_cell(base: Dict[str, Dict[str, Any]], cell: Dict[str, Any]) -> Dict[str,
         row.update(outcome="", status="failed", error=str(exc)[:300])
     row["wall_time_s"] = time.perf_counter() - t0
     return row
+
+
+def _fmu_bytes(*blobs: bytes) -> Tuple[bytes, ...]:
+    """Dask task: the FMU files' bytes, which its spec holds (recomputed if a worker dies with them)."""
+    return blobs
 
 
 def _run_cell_dask(base, cell, fmus) -> Dict[str, Any]:
@@ -362,7 +371,7 @@ def run_dask(base, cells: List[Dict[str, Any]], fmus: Tuple[str, str], address: 
         blobs: Tuple[bytes, ...] = (Path(fmus[0]).read_bytes(), Path(fmus[1]).read_bytes())
         if base.get("disturbance") is not None:            # the third FMU travels only when needed
             blobs += (Path(disturbance_beside(fmus[1]) or Path(fmus[1]).parent / "TorqueDisturbance.fmu").read_bytes(),)
-        sent = client.scatter(blobs, broadcast=True, hash=True)
+        sent = client.submit(_fmu_bytes, *blobs, pure=False)   # not scatter(): see the module's docstring
         futures = {client.submit(_run_cell_dask, base, cell, sent, pure=False, retries=1): cell for cell in cells}
         for fut in as_completed(list(futures)):
             cell = futures[fut]

@@ -393,9 +393,14 @@ def test_dask_cluster_gives_the_local_table(tmp_path, fmu_dir, reference_b, caps
     assert len(list(cache.glob("ScaraPlant-*/modelDescription.xml"))) == 1
 
 
-def test_dask_worker_killed_mid_cell_costs_the_cell_not_the_sweep(tmp_path, fmu_dir, capsys, monkeypatch):
+@pytest.mark.parametrize("n_workers", [1, 2])
+def test_dask_worker_killed_mid_cell_costs_the_cell_not_the_sweep(tmp_path, fmu_dir, capsys, monkeypatch,
+                                                                   n_workers):
     """On Dask the scheduler itself re-runs a task whose worker died (the nanny restarts the worker).
-    The row's ``attempts`` cannot see that re-run (it reads 1), so only the outcome is checked."""
+    The row's ``attempts`` cannot see that re-run (it reads 1), so only the outcome is checked.
+    With one worker, the killed worker holds the only copy of the FMU bytes, every time: the case in
+    which scattered bytes were lost for good ("caused the cluster to lose scattered data", every
+    cell after it failed); with two, where the copies are is up to Dask's memory manager."""
     distributed = pytest.importorskip("distributed")
     monkeypatch.setenv("SCARA_COSIM_CACHE", str(tmp_path / "worker-cache"))
     marker = tmp_path / "killed"
@@ -403,7 +408,7 @@ def test_dask_worker_killed_mid_cell_costs_the_cell_not_the_sweep(tmp_path, fmu_
     grid, sets = ["controller.Ts=0.01:0.05:6"], ["experiment.stop_time=2"]
     local = tmp_path / "local"
     out = tmp_path / "dask"
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+    with distributed.LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True,
                                   dashboard_address=None, silence_logs=logging.ERROR) as cluster:
         code, _, err = run_cli(capsys, argv(out, fmu_dir, grid, (), sets, "--no-plots",
                                             "--scheduler", cluster.scheduler_address, workers=0))

@@ -14,8 +14,12 @@ fresh worker; a cell that kills its worker again is marked ``failed`` and the
 sweep goes on.
 
 Dask (``scheduler`` address): the two FMU files travel to the workers with the
-tasks (scattered once, as bytes) and are extracted there into the cache, so a
-worker needs the scara-cosim package installed but no built FMUs.
+tasks (sent once, as the bytes of one task that returns them) and are extracted
+there into the cache, so a worker needs the scara-cosim package installed but no
+built FMUs.  Not scattered: scattered data has no task to recompute it, so Dask
+loses it for good when the workers holding it die (and its memory manager drops
+the replicas a broadcast made); the task's copy is recomputed from the bytes the
+scheduler keeps with it.
 """
 from __future__ import annotations
 
@@ -28,7 +32,7 @@ from collections import deque
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
-from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple, cast
+from typing import Any, Callable, Dict, List, Optional, Sequence, TextIO, Tuple, cast
 
 from scara_cosim.cosim import scenario
 from scara_cosim.errors import UserError
@@ -123,6 +127,11 @@ def run_cell(base: Dict[str, Dict[str, Any]], cell: Dict[str, Any]) -> Dict[str,
     return row
 
 
+def _fmu_bytes(*blobs: bytes) -> Tuple[bytes, ...]:
+    """Dask task: the FMU files' bytes, which its spec holds (recomputed if a worker dies with them)."""
+    return blobs
+
+
 def _run_cell_dask(base, cell, fmus) -> Dict[str, Any]:
     """Dask task: materialise the FMUs sent as bytes (once per worker process), then run the cell."""
     import hashlib
@@ -166,12 +175,13 @@ class Sweep:
         if stop_rule is not None:
             self.meta["stop_rule"] = stop_rule
         self.done: Dict[int, Dict[str, Any]] = {}
-        self._fh = None
+        self._fh: Optional[TextIO] = None
         if self.folder is not None:
             self._open(resume)
 
     def _open(self, resume: bool) -> None:
         from scara_cosim.cosim import results, runner
+        assert self.folder is not None           # only a sweep with a folder opens one
         runner.prepare_folder(self.folder)
         meta_path, csv_path = self.folder / SWEEP_META, self.folder / SWEEP_CSV
         if csv_path.exists() or meta_path.exists():
@@ -195,6 +205,7 @@ class Sweep:
 
     def _rewrite(self) -> None:
         from scara_cosim.cosim import results
+        assert self.folder is not None           # only a sweep with a folder rewrites one
         buf = io.StringIO()
         w = csv.DictWriter(buf, fieldnames=self.columns, extrasaction="ignore", lineterminator="\n")
         w.writeheader()
@@ -357,10 +368,10 @@ def run_dask(base, cells: List[Dict[str, Any]], fmus: Tuple[str, str], address: 
     except (OSError, TimeoutError, ValueError) as exc:
         raise UserError(f"--scheduler {address}: cannot connect to a Dask scheduler there ({exc})") from None
     try:
-        blobs = (Path(fmus[0]).read_bytes(), Path(fmus[1]).read_bytes())
+        blobs: Tuple[bytes, ...] = (Path(fmus[0]).read_bytes(), Path(fmus[1]).read_bytes())
         if base.get("disturbance") is not None:            # the third FMU travels only when needed
             blobs += (Path(disturbance_beside(fmus[1]) or Path(fmus[1]).parent / "TorqueDisturbance.fmu").read_bytes(),)
-        sent = client.scatter(blobs, broadcast=True, hash=True)
+        sent = client.submit(_fmu_bytes, *blobs, pure=False)   # not scatter(): see the module's docstring
         futures = {client.submit(_run_cell_dask, base, cell, sent, pure=False, retries=1): cell for cell in cells}
         for fut in as_completed(list(futures)):
             cell = futures[fut]

@@ -24,10 +24,13 @@ Structure and Parameterization, Modelica Association), for other FMI tools:
 The .ssd is checked against the SSP 1.0 XML schemas before the file is written
 (whole: a temporary file, then a rename). OSP annotations (read by libcosim,
 ignored by other tools) give the fixed step: the plant steps Ts/plant_substeps,
-the controller Ts. Load it in libcosim with CosimExecution.from_ssp_file (see
-docs/interop.md); 'scara-cosim run --engine libcosim' does that for you.
+the controller Ts; with a fractional delay 0 < controller.delay_fraction = d < 1
+every FMU steps Ts/M, M the smallest multiple of plant_substeps with d M whole
+(M <= 1000; printed), so that t_k + d Ts is a communication point. Load it in
+libcosim with CosimExecution.from_ssp_file (see docs/interop.md); 'scara-cosim
+run --engine libcosim' does that for you.
 fmpy's own simulator applies the parameter values only when given them:
-  simulate_ssp(FILE, stop_time=..., step_size=Ts/plant_substeps,
+  simulate_ssp(FILE, stop_time=..., step_size=Ts/plant_substeps (Ts/M),
                parameter_set=scara_cosim.ssp_parameter_set(FILE))
 The plant's disturbance inputs tau_dist1, tau_dist2 are not connectors (they stay 0).
 
@@ -59,6 +62,7 @@ def run(args: argparse.Namespace) -> int:
     sc = scenario.load(args.scenario, args.sets)
     out = ssp.check_target(args.out if args.out is not None else Path(f"{sc.name}.ssp"))
     echo = (lambda line: None) if args.quiet else (lambda line: print(line, file=sys.stderr))
+    ssp.fixed_substeps(sc)              # a fractional delay no fixed-step grid holds: refused before anything
     for w in sc.warnings:
         echo(f"warning: {w}")
     try:
@@ -73,4 +77,8 @@ def run(args: argparse.Namespace) -> int:
     if not args.quiet:
         print(f"wrote {out} (scenario {sc.name}: components {', '.join(ssp.components(sc))}; "
               f"Ts = {sc.Ts!r} s, stop_time = {sc.experiment['stop_time']!r} s)")
+        M = ssp.fixed_substeps(sc)
+        if M != sc.experiment["plant_substeps"]:
+            print(f"controller.delay_fraction = {sc.controller['delay_fraction']!r}: every FMU steps Ts / {M} = "
+                  f"{sc.Ts / M!r} s (fmpy's simulate_ssp: step_size={sc.Ts / M!r})")
     return 0

@@ -107,7 +107,7 @@ def configuration(sc: Scenario, fmu_paths: Dict[str, Path]):
         va, vb = variables[a][ca], variables[b][cb]
         connections.append(Connection(comps[a], [attrs.evolve(va, type=_TYPE3[va.type])],
                                       comps[b], [attrs.evolve(vb, type=_TYPE3[vb.type])]))
-    h = sc.Ts / sc.experiment["plant_substeps"]
+    h = sc.Ts / ssp.fixed_substeps(sc)     # Ts / plant_substeps; finer for a fractional delay (t_k + d Ts)
     n_samples = int(round(sc.experiment["stop_time"] / sc.Ts))
     token = hashlib.sha256(repr((sorted((c, mds[c].guid) for c in mds), sorted(sc.plant.items()),
                                  sorted(sc.controller.items()), h)).encode()).hexdigest()[:32]
@@ -164,7 +164,9 @@ def export(sc: Scenario, out: Path, fmu_paths: Dict[str, Path]) -> Path:
 
 def warnings_for(sc: Scenario) -> List[str]:
     """What the container does differently from our Gauss-Seidel run of ``sc`` (one line each)."""
-    if sc.controller["computation_delay"]:
+    from scara_cosim.controller import variables as controller_vars
+
+    if controller_vars.delay_fraction(sc.controller) > 0.0:     # outputs independent of the current inputs
         return []
     return ["controller.computation_delay = false: the container's master is Jacobi-style, so each torque "
             "reaches the plant one sample late (the loop of master.algorithm = \"jacobi\" and of "

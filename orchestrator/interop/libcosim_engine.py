@@ -16,9 +16,11 @@ Two ways to build the libcosim system:
   controller the step Ts (libcosim's decimation), so plant_substeps works.
 * ``wiring="manual"``: ``add_local_slave``, ``connect_real_variables`` and
   the ``*_initial_value`` calls.  libcosimc 0.11 has no per-FMU step size in
-  its C API, so this wiring runs plant_substeps = 1 only (UserError otherwise).
+  its C API, so this wiring runs plant_substeps = 1 only (UserError otherwise),
+  or a fractional delay 0 < d < 1, where every FMU, the controller too, steps Ts / M
+  (``ssp.fixed_substeps``; the run is ``ssp.fixed_step_scenario``: plant_substeps = M).
 
-Time in libcosim is an integer number of nanoseconds: Ts / plant_substeps must
+Time in libcosim is an integer number of nanoseconds: Ts / plant_substeps (Ts / M) must
 be a whole number of nanoseconds (UserError otherwise, see ``ssp.timing``).
 
 ``LibcosimMaster`` has the interface ``runner.simulate`` uses (``run(sc,
@@ -229,11 +231,11 @@ def wire_by_hand(plant_fmu: Path, controller_fmu: Path, sc: Scenario,
     from libcosimpy.CosimExecution import CosimExecution
     from libcosimpy.CosimSlave import CosimLocalSlave
 
-    if sc.experiment["plant_substeps"] != 1:
+    t = ssp.timing(sc)
+    if t.controller_ns != t.base_ns:          # the controller would have to step less often than the plant
         raise UserError(f"experiment.plant_substeps = {sc.experiment['plant_substeps']}: the hand-wired "
                         f"libcosim system steps both FMUs with one step (libcosimc 0.11 sets no per-FMU "
                         f"step size); use the SSP wiring, or plant_substeps = 1")
-    t = ssp.timing(sc)
     execution = CosimExecution.from_step_size(t.base_ns)
     keep: List[Any] = []
     idx = {}
@@ -283,8 +285,8 @@ def record(system: System, timing: ssp.Timing, Ts: float,
     y = PLANT_OUT and u = CTRL_OUT values as libcosim observed them (the controller's held
     between its steps).  Returns how the run ended."""
     ex = system.execution
-    m, n_steps = timing.substeps, timing.n_steps
-    h = Ts / m
+    m, n_steps = timing.controller_every, timing.n_steps
+    h = Ts / timing.substeps
     stop = timing.n_samples * Ts
     buf = chunk + 2
     obs = _Samples(ex, buf)
@@ -479,7 +481,12 @@ def simulate(sc: Scenario, folder: Optional[Path], plant_fmu: Path, controller_f
         echo(f"warning: master.algorithm = {sc.master['algorithm']!r}: libcosim's fixed-step master is "
              f"Jacobi-style, so with controller.computation_delay = false each torque reaches the plant "
              f"one sample late (as with master.algorithm = \"jacobi\"); scenario.toml records \"jacobi\"")
-    run_sc = as_jacobi(sc)
+    run_sc = as_jacobi(ssp.fixed_step_scenario(sc))
+    if run_sc.experiment["plant_substeps"] != sc.experiment["plant_substeps"]:
+        echo(f"note: controller.delay_fraction = {sc.controller['delay_fraction']!r}: libcosim steps every FMU "
+             f"Ts / {run_sc.experiment['plant_substeps']} so that t_k + d Ts is a communication point; the run is "
+             f"the scenario with experiment.plant_substeps = {run_sc.experiment['plant_substeps']} "
+             f"(recorded in scenario.toml)")
     with LibcosimMaster(plant_fmu, controller_fmu, wiring=wiring, echo=echo,
                         disturbance_fmu=disturbance_fmu) as master:
         summary = runner.simulate(run_sc, folder, master, progress_bar=progress_bar, store=store)

@@ -42,6 +42,11 @@ libcosim's fixed-step algorithm is Jacobi-style (every FMU steps, then the
 outputs are passed on): with computation_delay = false the controller's torque
 reaches the plant one sample late (docs/model.md section 5; docs/interop.md).
 
+A fractional computation delay 0 < d < 1 (the torque of sample k from t_k + d Ts): every
+component, the controller too, steps Ts / M, M = ``fixed_substeps`` (a multiple of plant_substeps
+with d M whole), so t_k + d Ts is a communication point and a Jacobi master runs our master's loop
+with plant_substeps = M (docs/interop.md section 5a).  A d without such an M is refused.
+
 The archive is written whole (temporary file in the target folder, then a
 rename), with sorted entries and fixed timestamps: the same scenario and FMUs
 give the same .ssp, byte for byte.
@@ -133,13 +138,55 @@ def osp_seconds(ns: int) -> float:
     return d
 
 
+# The finest grid a fixed-step system is given for a fractional delay: at most this many steps per Ts.
+MAX_FIXED_SUBSTEPS = 1000
+_GRID_TOL = 1e-9      # |d - i / M| allowed, as cosim/fractional.points and the controller FMU (1e-9 Ts)
+
+
+def fixed_substeps(sc: Scenario) -> int:
+    """M: the steps per sample Ts of every FMU of a fixed-step system (libcosim, an SSP package) for ``sc``.
+
+    Without a fractional delay (d = 0 or 1) it is experiment.plant_substeps = m (the controller steps
+    once per Ts).  With 0 < d < 1 the torque of sample k must reach the plant at t_k + d Ts, so every
+    FMU steps Ts / M, with M the smallest multiple of m (M <= MAX_FIXED_SUBSTEPS) for which d M is
+    whole (|d - i/M| <= 1e-9): the controller, stepped that finely, holds its output, takes sample k
+    at t_k and shows it from the communication point t_k + d Ts, and a Jacobi master passes it on
+    there, as our master does with plant_substeps = M.  UserError when no such M exists."""
+    from scara_cosim.controller import variables as controller_vars
+
+    m = int(sc.experiment["plant_substeps"])
+    d = controller_vars.delay_fraction(sc.controller)
+    if not 0.0 < d < 1.0:
+        return m
+    for M in range(m, MAX_FIXED_SUBSTEPS + 1, m):
+        if abs(d * M - round(d * M)) <= _GRID_TOL * M:
+            return M
+    raise UserError(f"controller.delay_fraction = {d!r} (controller.Ts = {sc.Ts!r} s, experiment.plant_substeps "
+                    f"= {m}): a fixed-step system (libcosim, an SSP package) steps every FMU Ts / M and needs "
+                    f"d M whole, with M a multiple of {m} up to {MAX_FIXED_SUBSTEPS}, and there is none; allowed: "
+                    f"d = i / M for such an M (e.g. 0.5, 0.25, 0.37), or run it with our master (engine fmpy)")
+
+
+def fixed_step_scenario(sc: Scenario) -> Scenario:
+    """``sc`` as a fixed-step system runs it: experiment.plant_substeps = ``fixed_substeps(sc)``
+    (``sc`` itself when that is its own)."""
+    import dataclasses
+
+    M = fixed_substeps(sc)
+    if M == sc.experiment["plant_substeps"]:
+        return sc
+    return dataclasses.replace(sc, experiment={**sc.experiment, "plant_substeps": M}, master=dict(sc.master),
+                               plant=dict(sc.plant), controller=dict(sc.controller), warnings=list(sc.warnings),
+                               disturbance=None if sc.disturbance is None else dict(sc.disturbance))
+
+
 @dataclass(frozen=True)
 class Timing:
     """The steps of a scenario in libcosim's integer nanoseconds."""
 
-    base_ns: int          # plant communication step Ts / plant_substeps
-    controller_ns: int    # Ts
-    substeps: int
+    base_ns: int          # plant communication step Ts / M (M = fixed_substeps)
+    controller_ns: int    # the controller's step: Ts, or base_ns with a fractional delay
+    substeps: int         # M: plant steps per sample
     n_samples: int        # controller samples to stop_time
 
     @property
@@ -150,34 +197,38 @@ class Timing:
     def stop_ns(self) -> int:
         return self.n_steps * self.base_ns
 
-
-def refuse_fractional_delay(sc: Scenario, what: str) -> None:
-    """UserError for a delay fraction 0 < d < 1: its torque must start at t_k + d Ts, inside the
-    controller's step of Ts, which a fixed-step SSP / libcosim system with the controller stepped
-    once per Ts cannot express (our master lands on t_k + d Ts; d = 0 and d = 1 are fine)."""
-    from scara_cosim.controller import variables as controller_vars
-
-    d = controller_vars.delay_fraction(sc.controller)
-    if 0.0 < d < 1.0:
-        raise UserError(f"controller.delay_fraction = {d!r}: {what} cannot apply a torque from t_k + d Ts "
-                        f"(the controller steps once per Ts there); allowed: 0 or 1 (computation_delay), "
-                        f"or run it with our master (engine fmpy)")
+    @property
+    def controller_every(self) -> int:
+        """Plant steps per controller step (M, or 1 with a fractional delay)."""
+        return self.controller_ns // self.base_ns
 
 
 def timing(sc: Scenario) -> Timing:
-    """The scenario's steps in whole nanoseconds; UserError when libcosim cannot run them exactly
-    (or the scenario has a fractional computation delay)."""
-    refuse_fractional_delay(sc, "libcosim")
+    """The scenario's steps in whole nanoseconds (``fixed_substeps`` of them per sample); UserError when
+    libcosim cannot run them exactly."""
     Ts, m = sc.Ts, sc.experiment["plant_substeps"]
+    M = fixed_substeps(sc)
     ts_ns = nanoseconds(Ts)
     if ts_ns is None:
         raise UserError(f"controller.Ts = {Ts!r} s is not a whole number of nanoseconds: libcosim counts "
                         f"time in integer nanoseconds (allowed: a multiple of 1e-9 s)")
-    if ts_ns % m:
-        raise UserError(f"controller.Ts = {Ts!r} s / experiment.plant_substeps = {m} is not a whole number "
-                        f"of nanoseconds ({ts_ns} ns / {m}): libcosim counts time in integer nanoseconds "
-                        f"(allowed: plant_substeps dividing {ts_ns})")
-    return Timing(ts_ns // m, ts_ns, m, int(round(sc.experiment["stop_time"] / Ts)))
+    if ts_ns % M:
+        if M == m:
+            raise UserError(f"controller.Ts = {Ts!r} s / experiment.plant_substeps = {m} is not a whole number "
+                            f"of nanoseconds ({ts_ns} ns / {m}): libcosim counts time in integer nanoseconds "
+                            f"(allowed: plant_substeps dividing {ts_ns})")
+        d = sc.controller["delay_fraction"]
+        raise UserError(f"controller.delay_fraction = {d!r}: libcosim must step every FMU Ts / {M} (controller.Ts "
+                        f"= {Ts!r} s, experiment.plant_substeps = {m}) and {ts_ns} ns / {M} is not a whole number "
+                        f"of nanoseconds (libcosim's time); allowed: a Ts whose nanoseconds {M} divides, or "
+                        f"another d, or run it with our master (engine fmpy)")
+    base = ts_ns // M
+    return Timing(base, base if _fractional(sc) else ts_ns, M, int(round(sc.experiment["stop_time"] / Ts)))
+
+
+def _fractional(sc: Scenario) -> bool:
+    from scara_cosim.controller import variables as controller_vars
+    return 0.0 < controller_vars.delay_fraction(sc.controller) < 1.0
 
 
 # -- the .ssd ------------------------------------------------------------------
@@ -215,16 +266,17 @@ def system_structure(sc: Scenario, model_descriptions: Dict[str, Any],
     ``sources``: component name -> FMU URI relative to the .ssd (default: resources/<Model>.fmu)."""
     from lxml import etree
 
-    refuse_fractional_delay(sc, "an SSP system")
     sources = dict(SOURCES if sources is None else sources)
     values = {PLANT: sc.plant, CONTROLLER: sc.controller, DISTURBANCE: sc.disturbance}
-    m = sc.experiment["plant_substeps"]
+    m = fixed_substeps(sc)               # plant_substeps, or finer for a fractional delay
+    frac = _fractional(sc)
     n_samples = int(round(sc.experiment["stop_time"] / sc.Ts))
     stop = n_samples * sc.Ts
     ts_ns = nanoseconds(sc.Ts)
     exact = ts_ns is not None and ts_ns % m == 0
-    base = osp_seconds(ts_ns // m) if exact else sc.Ts / m
-    hints = {PLANT: base, CONTROLLER: osp_seconds(cast(int, ts_ns)) if exact else sc.Ts, DISTURBANCE: base}
+    base = osp_seconds(cast(int, ts_ns) // m) if exact else sc.Ts / m
+    ctrl = base if frac else osp_seconds(cast(int, ts_ns)) if exact else sc.Ts
+    hints = {PLANT: base, CONTROLLER: ctrl, DISTURBANCE: base}
 
     E = etree.Element
     S = etree.SubElement

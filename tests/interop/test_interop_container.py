@@ -200,3 +200,19 @@ def test_cli_help_explains(capsys):
     text = capsys.readouterr().out
     for phrase in ("FMI 3.0", "container", "Jacobi", "--standalone-host", "simulate_fmu", "computation_delay"):
         assert phrase in text, phrase
+
+
+def test_a_fractional_delay_runs_in_the_container_on_the_finer_grid(fmu_dir, tmp_path):
+    """Issue 15: with 0 < d < 1 the container's fixed step is Ts / M (ssp.fixed_substeps: d M whole), so
+    t_k + d Ts is a communication point; it then equals our run with plant_substeps = M."""
+    from scara_cosim.interop import ssp
+
+    sc = load(["controller.delay_fraction=0.3", "controller.law=2"], stop_time=2.0)
+    path = container.export(sc, tmp_path / "frac.fmu", default_paths(fmu_dir))
+    md = fmpy.read_model_description(str(path))
+    assert float(md.coSimulation.fixedInternalStepSize) == sc.Ts / 10
+    assert container.warnings_for(sc) == []
+    res = fmpy.simulate_fmu(str(path), stop_time=2.0, output_interval=sc.Ts / 10)
+    d, where = _diff(res, ours(fmu_dir, ssp.fixed_step_scenario(sc), "gauss-seidel"))
+    print(f"container, d = 0.3: vs our run with plant_substeps = 10: max |diff| = {d:.3g} ({where})")
+    assert d <= TOL, (d, where)

@@ -306,11 +306,3 @@ def test_other_laws_with_a_whole_sample_of_delay_libcosim_equals_ours(fmu_dir, l
     other = ours(fmu_dir, load(["controller.law=0", f"controller.{how}", "controller.Ts=0.02"], stop_time=3.0),
                  "gauss-seidel")
     assert max_diff(a, other)[0] > 1e-3       # the law was applied: not the thesis' rows
-
-
-def test_a_fractional_delay_is_refused_by_libcosim_before_writing(fmu_dir, tmp_path, capsys):
-    out = tmp_path / "run"
-    code = cli.main(["run", "--engine", "libcosim", "--set", "controller.delay_fraction=0.5", "--fmus",
-                     str(fmu_dir), "--out", str(out), "--no-plots", "--quiet"])
-    err = capsys.readouterr().err.strip().splitlines()
-    assert code == 2 and len(err) == 1 and "delay_fraction = 0.5" in err[0] and not out.exists()

@@ -15,13 +15,23 @@ Thresholds (also written into every summary.json):
   run and however few samples a period has; at a non-decaying amplitude: the maximum of |s| over the last 10 % is at
   least DECAY_RATIO of that over the 10 % before, and at least FLOOR_PHI * phi
   (so rounding noise about s = 0 is not chattering).
-* converged: everything else (s settles inside the layer, the error decays).
+* chattering, too: a slow oscillation of the loop's own (a limit cycle), which the rates above
+  miss.  A stable loop driven by the reference q_d = o - A cos(omega t) settles on a response of
+  the reference's period T_ref = 2 pi / omega, however nonlinear the law; so over the tail
+  s1 or s2 differs from itself one reference period earlier (the samples, linearly interpolated
+  at t - T_ref: exact to (omega Ts)^2 / 8 of the amplitude for the fundamental) by at least
+  PERIOD_MISMATCH of its amplitude, with at least MIN_SIGN_CHANGES sign changes, at a
+  non-decaying amplitude (DECAY_RATIO as above) of at least phi (outside the boundary layer).
+  Needs omega > 0 and a tail of at least 1.5 T_ref (the comparison then covers >= T_ref / 2).
+  An oscillation whose period divides T_ref (nearly) looks like a response to the reference: not seen.
+* converged: everything else (s settles inside the layer, the error decays, or s follows the
+  reference with its period).
 """
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Dict, Tuple
+from typing import Dict, List, Optional, Tuple
 
 import numpy as np
 
@@ -34,6 +44,7 @@ REF_FACTOR = 4.0        # sign changes per second, over those of the reference (
 DECAY_RATIO = 0.5
 FLOOR_PHI = 1e-3
 TAIL = 0.2              # fraction of the run that is the tail
+PERIOD_MISMATCH = 0.25  # max |s(t) - s(t - T_ref)| over max |s| that is no response to the reference [-]
 
 OUTCOMES = ("converged", "chattering", "diverged")
 
@@ -44,7 +55,7 @@ def thresholds() -> Dict[str, float]:
             "min_sign_changes": MIN_SIGN_CHANGES, "min_sign_changes_per_sample": MIN_SIGN_RATE,
             "min_sign_changes_over_reference": REF_FACTOR,
             "decay_ratio": DECAY_RATIO,
-            "floor_phi": FLOOR_PHI, "tail_fraction": TAIL}
+            "floor_phi": FLOOR_PHI, "tail_fraction": TAIL, "reference_period_mismatch": PERIOD_MISMATCH}
 
 
 def out_of_bounds(q1: float, q2: float, s1: float, s2: float) -> bool:
@@ -65,6 +76,11 @@ class TailStats:
     t_last: float = 0.0                # latest time seen [s]
     sign_changes: Dict[str, int] = field(default_factory=lambda: {"s1": 0, "s2": 0})
     _last_sign: Dict[str, float] = field(default_factory=lambda: {"s1": 0.0, "s2": 0.0})
+    # the tail's samples of s (a row whose value differs from the row before), for reference_mismatch
+    _samples: Dict[str, List[Tuple[np.ndarray, np.ndarray]]] = field(
+        default_factory=lambda: {"s1": [], "s2": []}, compare=False, repr=False)
+    _last_value: Dict[str, float] = field(default_factory=lambda: {"s1": math.nan, "s2": math.nan},
+                                          compare=False, repr=False)
 
     def update(self, t: np.ndarray, e: Tuple[np.ndarray, np.ndarray], s: Tuple[np.ndarray, np.ndarray]) -> None:
         """Add rows with times t [s], errors e [rad] and sliding variables s [rad/s]."""
@@ -91,6 +107,30 @@ class TailStats:
                 seq = np.concatenate(([prev], sg)) if prev else sg
                 self.sign_changes[name] += int(np.count_nonzero(seq[1:] != seq[:-1]))
                 self._last_sign[name] = float(sg[-1])
+            v, tv = s_i[mask], t[mask]
+            new = np.concatenate(([v[0] != self._last_value[name]], v[1:] != v[:-1]))
+            if new.any():
+                self._samples[name].append((tv[new], v[new]))
+            self._last_value[name] = float(v[-1])
+
+    def reference_mismatch(self, period: float) -> Optional[float]:
+        """max over s1, s2 of max |s(t) - s(t - period)| / max |s| over the tail's samples at t with
+        t - period in the tail (s at t - period linearly interpolated between samples; a joint
+        constant there counts 0); None when that covers less than period / 2 of the tail."""
+        start = self.t_tail + period
+        if self.t_last - start < 0.5 * period:
+            return None
+        worst = 0.0
+        for parts in self._samples.values():
+            if not parts:
+                continue
+            t = np.concatenate([p[0] for p in parts])
+            v = np.concatenate([p[1] for p in parts])
+            w = t >= start
+            amp = float(np.max(np.abs(v[w]))) if w.any() else 0.0
+            if amp > 0.0:
+                worst = max(worst, float(np.max(np.abs(v[w] - np.interp(t[w] - period, t, v)))) / amp)
+        return worst
 
 
 def classify(stats: TailStats, phi: float, Ts: float, bound_passed: bool, omega_ref: float = 0.0) -> str:
@@ -108,4 +148,8 @@ def classify(stats: TailStats, phi: float, Ts: float, bound_passed: bool, omega_
             and changes >= REF_FACTOR * abs(omega_ref) / math.pi * duration
             and a2 >= DECAY_RATIO * a1 and a2 >= FLOOR_PHI * phi):
         return "chattering"
+    if omega_ref > 0.0 and changes >= MIN_SIGN_CHANGES and a2 >= DECAY_RATIO * a1 and a2 >= phi:
+        mismatch = stats.reference_mismatch(2.0 * math.pi / abs(omega_ref))
+        if mismatch is not None and mismatch >= PERIOD_MISMATCH:
+            return "chattering"          # a slow oscillation of the loop's own (module docstring)
     return "converged"

@@ -8,10 +8,16 @@ at least 1000 samples (a loop whose spectral radius is 1.013 per sample needs ~5
 grow by 1e3; 120 s is only 116 samples at Ts = 1.03 s).
 
 Two known misses, marked xfail(strict): the implicit law at d = 0.5 just outside its inside limit
-and just inside its reaching limit shows a bounded, slow oscillation of s (period ~40 samples,
-amplitude ~5 gamma, not decaying over 600 s) that the classifier, whose chattering rules are about
-fast switching (sign changes per sample), calls converged; the prediction (inside loop unstable,
-reaching loop stable) says chattering.  Not tuned away: see docs/analysis.md.
+and just inside its reaching limit, predicted chattering (inside loop unstable, reaching loop
+stable).  The loop does what the prediction says: with a constant reference (ref_omega = 0) the
+same runs chatter (a limit cycle at the inside loop's unstable mode, |z| = 1.024, 5.2 samples per
+period at 1.12 x) and the neighbours converge / diverge as predicted
+(``test_with_a_constant_reference_the_implicit_law_at_d_half_agrees``).  Under the sinusoidal
+reference the limit cycle is entrained: s settles on a response of the reference's own period
+(6.28 s; it repeats itself one period later to 0.1 % at 1.12 x, 8 % at 0.88 x the reaching limit),
+amplitude 5 gamma and 300 gamma, which the classifier calls converged (cosim/classify.py: it tells a
+slow oscillation of the loop's own from a response to the reference by that period, not by its
+size).  Not tuned away: see docs/analysis.md.
 """
 from __future__ import annotations
 
@@ -41,8 +47,9 @@ def _points():
                 for f in (0.88, 1.12):
                     marks = ()
                     if (law, model, which, f) in SLOW_CYCLES:
-                        marks = pytest.mark.xfail(strict=True, reason="slow limit cycle of s classified "
-                                                  "converged (module docstring, docs/analysis.md)")
+                        marks = pytest.mark.xfail(strict=True, reason="limit cycle entrained by the "
+                                                  "reference: a response of its period, classified converged "
+                                                  "(module docstring, docs/analysis.md)")
                     out.append(pytest.param(law, model, d, f * ts_max, marks=marks,
                                             id=f"{law}-{model}-{which}-{f}"))
     return out
@@ -70,3 +77,20 @@ def test_prediction_matches_cosimulation(master, law, model, d, ts):
     summary = runner.simulate(sc, None, master)
     assert summary["complete"], summary["message"]
     assert summary["outcome"] == pred, (law, model, ts, summary["outcome"], pred, summary["max_abs_s_tail"])
+
+
+@pytest.mark.parametrize("which,f", [("inside", 0.88), ("inside", 1.12), ("reaching", 0.88), ("reaching", 1.12)])
+def test_with_a_constant_reference_the_implicit_law_at_d_half_agrees(master, which, f):
+    """The xfail cases above without the reference's forcing (ref_omega = 0: q_d constant, the
+    start error a step): each side of both limits gives the predicted outcome."""
+    g_in, g_re = laws.gains("implicit", ALPHA, GAMMA, PHI)
+    ts = f * linear.max_stable_ts(laws.stable_set("implicit", "zoh_fractional", g_in if which == "inside" else g_re,
+                                                  0.5), LAM)
+    pred = laws.analyze(LAM, ts, ALPHA, GAMMA, PHI, "implicit", 0.5)["models"]["zoh_fractional"]["prediction"]
+    n = max(1000, round(120.0 / ts))
+    sc = scenario.load(None, setups.overrides("continuous") + [
+        "controller.law=1", "controller.delay_fraction=0.5", "controller.ref_omega=0.0", f"controller.Ts={ts!r}",
+        f"controller.lambda={LAM}", f"controller.alpha={ALPHA}", f"controller.gamma={GAMMA}",
+        f"controller.phi={PHI}", f"experiment.stop_time={n * ts!r}"])
+    summary = runner.simulate(sc, None, master)
+    assert summary["outcome"] == pred, (which, f, summary["outcome"], pred, summary["max_abs_s_tail"])

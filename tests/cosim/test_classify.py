@@ -84,6 +84,7 @@ def test_tail_statistics_do_not_depend_on_how_the_rows_arrive():
     e = rng.normal(size=len(t)) * 1e-3
     one, many = _stats(s1, s2, e), _stats(s1, s2, e, chunks=37)
     assert one == many
+    assert one.reference_mismatch(1.0) == many.reference_mismatch(1.0) is not None
     tail = t >= 0.8 * STOP
     assert one.max_s == pytest.approx(max(np.abs(s1[tail]).max(), np.abs(s2[tail]).max()))
     assert one.max_e == pytest.approx(np.abs(e[tail]).max())
@@ -104,3 +105,58 @@ def test_thresholds_are_the_constants_in_use():
     assert th["q_bound_rad"] == classify.Q_BOUND and th["s_bound_rad_per_s"] == classify.S_BOUND
     assert th["min_sign_changes"] == classify.MIN_SIGN_CHANGES and th["tail_fraction"] == classify.TAIL
     assert set(classify.OUTCOMES) == {"converged", "chattering", "diverged"}
+
+
+# -- slow oscillations of the loop's own (the reference-period rule) ----------------------------
+
+SLOW_STOP, SLOW_TS = 100.0, 0.2       # 500 samples: a tail of 20 s = 3.2 reference periods
+
+
+def _slow(s, stop=SLOW_STOP, ts=SLOW_TS, omega=OMEGA, phi=PHI):
+    return classify.classify(_stats(s, stop=stop, ts=ts), phi, ts, False, omega)
+
+
+def _slow_t(stop=SLOW_STOP, ts=SLOW_TS):
+    return np.arange(int(round(stop / ts)) + 1) * ts
+
+
+def test_a_slow_limit_cycle_not_at_the_reference_period_is_chattering():
+    """The delayed map's slow corner: s oscillates with a period of 11 samples (2.2 s), 6.7 phi, for
+    good: 2.9 x the reference's sign-change rate, below the fast-switching rules' 4 x."""
+    t = _slow_t()
+    s = 6.7 * PHI * np.sin(2 * np.pi * t / 2.2 + 0.4)
+    st = _stats(s, stop=SLOW_STOP, ts=SLOW_TS)
+    # fewer sign changes than REF_FACTOR times the reference's: the fast-switching rules miss it
+    assert classify.MIN_SIGN_CHANGES <= st.sign_changes["s1"] < classify.REF_FACTOR * OMEGA / math.pi * 0.2 * SLOW_STOP
+    # one reference period is 2.86 of its periods: s(t) - s(t - T_ref) reaches 2 sin(0.14 pi) = 0.87 of it
+    assert st.reference_mismatch(2 * math.pi / OMEGA) == pytest.approx(2 * math.sin(math.pi * 0.144), abs=0.03)
+    assert _slow(s) == "chattering"
+
+
+@pytest.mark.parametrize("ts", [0.01, 0.2, 0.8])
+def test_a_response_at_the_reference_period_is_not_chattering_however_large(ts):
+    """A stable loop's response to q_d = o - A cos(omega t), harmonics included, at 5 phi and more:
+    periodic with 2 pi / omega.  Linear interpolation of the samples at t - T_ref is exact to
+    (n omega Ts)^2 / 8 of harmonic n: at Ts = 0.8 s, 0.08 of the fundamental and 0.72 of the third."""
+    t = _slow_t(ts=ts)
+    s = 5 * PHI * (np.sin(OMEGA * t + 0.3) + 0.3 * np.sin(3 * OMEGA * t + 1.0))
+    st = _stats(s, stop=SLOW_STOP, ts=ts)
+    assert st.reference_mismatch(2 * math.pi / OMEGA) < (0.01 if ts < 0.1 else 0.6 * classify.PERIOD_MISMATCH)
+    assert _slow(s, ts=ts) == "converged"
+
+
+def test_the_slow_rule_needs_an_oscillation_outside_the_layer_that_does_not_decay():
+    t = _slow_t()
+    cycle = np.sin(2 * np.pi * t / 2.2)
+    assert _slow(0.5 * PHI * cycle) == "converged"                              # inside the layer
+    assert _slow(6.7 * PHI * cycle * np.exp(-0.1 * t) + 1e-9) == "converged"   # dies out
+    st = _stats(6.7 * PHI * cycle, stop=SLOW_STOP, ts=SLOW_TS)
+    assert classify.classify(st, 2e3 * PHI, SLOW_TS, False, OMEGA) == "converged"  # a wide layer holds it
+
+
+def test_the_slow_rule_needs_a_tail_of_one_and_a_half_reference_periods():
+    """A 20 s run has a 4 s tail, shorter than one period of 6.3 s: the rule does not apply."""
+    t = _slow_t(stop=20.0)
+    st = _stats(6.7 * PHI * np.sin(2 * np.pi * t / 2.2), stop=20.0, ts=SLOW_TS)
+    assert st.reference_mismatch(2 * math.pi / OMEGA) is None
+    assert classify.classify(st, PHI, SLOW_TS, False, OMEGA) == "converged"

@@ -11,7 +11,7 @@ import logging
 import os
 import warnings
 from pathlib import Path
-from typing import Any, Callable, List, Mapping, Optional, Sequence, Tuple, Union
+from typing import Any, Callable, Dict, List, Mapping, Optional, Sequence, Tuple, Union
 
 from scara_cosim.api.reports import BuiltFmus
 from scara_cosim.api.result import Result, SimulationError
@@ -83,7 +83,8 @@ def _echo(echo: Optional[Echo]) -> Echo:
 
 def simulate(scenario: ScenarioLike = None, *, overrides: Overrides = None, out: Optional[PathLike] = None,
              engine: str = "fmpy", progress: bool = False, fmus: Optional[PathLike] = None,
-             plots: bool = False, echo: Optional[Echo] = None) -> Result:
+             plots: bool = False, echo: Optional[Echo] = None, adaptive_stop: bool = False,
+             max_stop_time: Optional[float] = None) -> Result:
     """Co-simulate one scenario (what ``scara-cosim run`` does) and return its ``Result``.
 
     scenario   a shipped name, a .toml path, a Scenario, or None (thesis-fig13), with ``overrides``
@@ -99,7 +100,12 @@ def simulate(scenario: ScenarioLike = None, *, overrides: Overrides = None, out:
                when missing or older than their sources);
     plots      also write the thesis' figures into ``out`` (``Result.figures``);
     echo       gets scenario warnings ("warning: ...") and FMU messages, one line each (default:
-               ``warnings.warn(ScenarioWarning)`` and the "scara_cosim" logger).
+               ``warnings.warn(ScenarioWarning)`` and the "scara_cosim" logger);
+    adaptive_stop  run at least the scenario's stop time, longer where its predicted loop is slow,
+               up to ``max_stop_time`` [s] (default: 10 x the stop time or 20000 samples, the
+               longer): the sweep's rule (studies/adaptive_stop.py).  The run is the scenario with
+               that experiment.stop_time (scenario.toml, ``Result.scenario``); summary.json's
+               ``adaptive_stop`` records the rule, the scenario's and the used stop time [s].
 
     Raises ScenarioError for bad input (nothing written), SimulationError when an FMU call failed
     (its ``result`` holds what ran; the folder has result.partial.csv); Ctrl-C (KeyboardInterrupt)
@@ -108,6 +114,7 @@ def simulate(scenario: ScenarioLike = None, *, overrides: Overrides = None, out:
     from scara_cosim.cosim import results
 
     sc = load_scenario(scenario, overrides)
+    sc, stop_rule = _adaptive(sc, adaptive_stop, max_stop_time, _echo(echo))
     folder = None if out is None else Path(out)
     if plots and folder is None:
         raise ScenarioError("plots=True writes the figures into the result folder: give out=DIR "
@@ -115,6 +122,10 @@ def simulate(scenario: ScenarioLike = None, *, overrides: Overrides = None, out:
     store = _store(sc) if folder is None else None
     summary = engines.simulate(sc, folder, engine, None if fmus is None else Path(fmus), _echo(echo),
                                progress_bar=progress, quiet=not progress, store=store)
+    if stop_rule is not None:
+        summary["adaptive_stop"] = stop_rule
+        if folder is not None:
+            results.write_json(folder / results.SUMMARY, summary)
     figures: List[Path] = []
     if plots and folder is not None and summary["rows"] > 1:
         from scara_cosim.plots import run_figures
@@ -125,6 +136,31 @@ def simulate(scenario: ScenarioLike = None, *, overrides: Overrides = None, out:
     if summary["stop_reason"] == "fmu_error":
         raise SimulationError(f"{sc.name}: the co-simulation failed: {summary['message']}", res)
     return res
+
+
+def _adaptive(sc: Scenario, adaptive_stop: bool, max_stop_time: Optional[float],
+              echo: Echo) -> Tuple[Scenario, Optional[Dict[str, Any]]]:
+    """(the scenario to run, the adaptive-stop record for summary.json or None)."""
+    from scara_cosim.studies import adaptive_stop as adaptive
+
+    if max_stop_time is not None:
+        if not adaptive_stop:
+            raise ScenarioError(f"--max-stop-time {max_stop_time!r} needs --adaptive-stop "
+                                f"(max_stop_time needs adaptive_stop=True)")
+        if not (max_stop_time > 0 and max_stop_time < 1e6):
+            raise ScenarioError(f"--max-stop-time {max_stop_time!r} must be in (0, 1e6) s")
+    if not adaptive_stop:
+        return sc, None
+    base = sc.experiment["stop_time"]
+    stop = adaptive.stop_time(sc, max_stop=max_stop_time)
+    rule = {"adaptive": True, "factor": adaptive.FACTOR, "min_samples": adaptive.MIN_SAMPLES,
+            "max_stop_time": max_stop_time if max_stop_time is not None else adaptive.default_cap(base, sc.Ts),
+            "scenario_stop_time": base, "stop_time": stop}
+    if stop != base:
+        echo(f"adaptive stop: experiment.stop_time = {base!r} s -> {stop!r} s (the slowest mode of the "
+             f"predicted loop, or the classifier's {adaptive.MIN_SAMPLES} samples)")
+        sc = load_scenario(sc, {"experiment.stop_time": stop})
+    return sc, rule
 
 
 def _store(sc: Scenario) -> Any:

@@ -48,6 +48,13 @@ def register(sub) -> None:
                         "libcosim = the Open Simulation Platform's fixed-step master through the exported "
                         "SSP package (Jacobi-style: scenario.toml records master.algorithm = \"jacobi\"; "
                         "needs libcosimpy; see docs/interop.md)")
+    p.add_argument("--adaptive-stop", action="store_true",
+                   help="run at least the scenario's stop_time, longer where the predicted loop is slow "
+                        "(the sweep's rule: its slowest mode decays or grows by 1e6, at least 500 samples); "
+                        "scenario.toml and summary.json record the stop time used (default: off)")
+    p.add_argument("--max-stop-time", type=float, default=None, metavar="T",
+                   help="with --adaptive-stop: the longest stop time [s] (default: 10 x the scenario's "
+                        "stop_time or 20000 samples, the longer)")
     p.set_defaults(func=run)
 
 
@@ -59,7 +66,8 @@ def run(args: argparse.Namespace) -> int:
     echo = (lambda line: None) if args.quiet else (lambda line: print(line, file=sys.stderr))
     try:
         res = api.simulate(sc, out=out, engine=args.engine, progress=not args.quiet, fmus=args.fmus,
-                           plots=not args.no_plots, echo=echo)
+                           plots=not args.no_plots, echo=echo, adaptive_stop=args.adaptive_stop,
+                           max_stop_time=args.max_stop_time)
     except api.SimulationError as exc:
         print(f"scara-cosim run: {exc}", file=sys.stderr)
         print(f"  partial results (not complete) in {out}/", file=sys.stderr)

@@ -172,3 +172,21 @@ def test_simulation_error_carries_the_partial_result(fmu_dir, tmp_path, capsys):
     err = capsys.readouterr().err.splitlines()
     assert err[0].startswith("scara-cosim run: thesis-fig13: the co-simulation failed: ")
     assert err[1] == f"  partial results (not complete) in {out}/"
+
+
+def test_adaptive_stop_keyword_runs_the_sweeps_stop_time(fmu_dir):
+    """simulate(adaptive_stop=True): the stop time of studies/adaptive_stop.py (what sweep gives the
+    same cell), in the Result's scenario and summary; the default keeps the scenario's."""
+    from scara_cosim.studies import adaptive_stop
+
+    ov = {"plant.integrator": 0, "controller.computation_delay": True, "controller.Ts": 0.2, "controller.lambda": 1}
+    want = adaptive_stop.stop_time(scara_cosim.load_scenario(None, ov), max_stop=60.0)
+    assert want == 60.0
+    res = scara_cosim.simulate(None, overrides=ov, fmus=fmu_dir, adaptive_stop=True, max_stop_time=60.0,
+                               echo=lambda line: None)
+    assert res.scenario.experiment["stop_time"] == res.summary["stop_time"] == want
+    assert res.summary["adaptive_stop"]["stop_time"] == want and len(res.data["time"]) == 301
+    plain = scara_cosim.simulate(None, overrides=ov, fmus=fmu_dir)
+    assert plain.summary["stop_time"] == 20.0 and "adaptive_stop" not in plain.summary
+    with pytest.raises(scara_cosim.ScenarioError, match="needs adaptive_stop=True"):
+        scara_cosim.simulate(None, overrides=ov, fmus=fmu_dir, max_stop_time=60.0)

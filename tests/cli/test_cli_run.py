@@ -219,3 +219,50 @@ def test_plot_refuses_a_missing_folder(tmp_path, capsys):
     code, _, stderr = run(capsys, "plot", tmp_path / "nothing")
     assert code == 2
     assert "no such folder" in assert_one_line_error(stderr, "plot")
+
+
+# -- --adaptive-stop (issue 15: "run may offer the same as an option") -------------------------
+
+SLOW = ["--set", "plant.integrator=0", "--set", "controller.computation_delay=true",
+        "--set", "controller.Ts=0.2", "--set", "controller.lambda=1"]     # delayed setup, a slow corner cell
+
+
+def test_adaptive_stop_runs_the_sweeps_stop_time_and_records_it(tmp_path, fmu_dir, capsys):
+    from scara_cosim.cosim import scenario
+    from scara_cosim.studies import adaptive_stop
+
+    want = adaptive_stop.stop_time(scenario.load(None, SLOW[1::2]))
+    assert want == 100.0                       # 500 samples of 0.2 s: longer than the scenario's 20 s
+    out = tmp_path / "adaptive"
+    code, _, stderr = run(capsys, "run", *SLOW, "--adaptive-stop", "--no-plots", "--out", out, "--fmus", fmu_dir)
+    assert code == 0
+    assert "adaptive stop: experiment.stop_time = 20.0 s -> 100.0 s" in stderr
+    s = json.loads((out / results.SUMMARY).read_text())
+    assert s["stop_time"] == s["t_end"] == 100.0 and s["rows"] == 501 and s["complete"]
+    assert s["adaptive_stop"]["scenario_stop_time"] == 20.0 and s["adaptive_stop"]["stop_time"] == 100.0
+    assert s["adaptive_stop"]["adaptive"] is True and s["adaptive_stop"]["max_stop_time"] == 4000.0
+    assert "stop_time = 100.0" in (out / "scenario.toml").read_text()
+    # the loop's own slow oscillation (period ~11 samples) that 20 s cannot show as chattering
+    assert s["outcome"] == "chattering"
+    capped = tmp_path / "capped"
+    assert run(capsys, "run", *SLOW, "--adaptive-stop", "--max-stop-time", "50", "--no-plots", "--quiet",
+               "--out", capped, "--fmus", fmu_dir)[0] == 0
+    s = json.loads((capped / results.SUMMARY).read_text())
+    assert s["stop_time"] == 50.0 and s["adaptive_stop"]["max_stop_time"] == 50.0
+
+
+def test_without_adaptive_stop_the_run_is_todays(tmp_path, fmu_dir, capsys):
+    out = tmp_path / "plain"
+    assert run(capsys, "run", *SLOW, "--no-plots", "--quiet", "--out", out, "--fmus", fmu_dir)[0] == 0
+    s = json.loads((out / results.SUMMARY).read_text())
+    assert s["stop_time"] == 20.0 and s["rows"] == 101 and "adaptive_stop" not in s
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--max-stop-time", "50"], "--max-stop-time 50.0 needs --adaptive-stop"),
+    (["--adaptive-stop", "--max-stop-time", "-1"], "--max-stop-time -1.0 must be in (0, 1e6) s"),
+])
+def test_adaptive_stop_bad_options_exit_2_one_line(args, message, tmp_path, fmu_dir, capsys):
+    out = tmp_path / "out"
+    code, _, stderr = run(capsys, "run", *args, "--no-plots", "--out", out, "--fmus", fmu_dir)
+    assert code == 2 and message in assert_one_line_error(stderr) and not out.exists()

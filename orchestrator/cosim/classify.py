@@ -22,7 +22,7 @@ Thresholds (also written into every summary.json):
   at t - T_ref: exact to (omega Ts)^2 / 8 of the amplitude for the fundamental) by at least
   PERIOD_MISMATCH of its amplitude, with at least MIN_SIGN_CHANGES sign changes, at a
   non-decaying amplitude (DECAY_RATIO as above) of at least phi (outside the boundary layer).
-  Needs omega > 0 and a tail of at least 1.5 T_ref (the comparison then covers >= T_ref / 2).
+  Needs omega != 0 and a tail of at least 1.5 T_ref (the comparison then covers >= T_ref / 2).
   An oscillation whose period divides T_ref (nearly) looks like a response to the reference: not seen.
 * converged: everything else (s settles inside the layer, the error decays, or s follows the
   reference with its period).
@@ -148,7 +148,7 @@ def classify(stats: TailStats, phi: float, Ts: float, bound_passed: bool, omega_
             and changes >= REF_FACTOR * abs(omega_ref) / math.pi * duration
             and a2 >= DECAY_RATIO * a1 and a2 >= FLOOR_PHI * phi):
         return "chattering"
-    if omega_ref > 0.0 and changes >= MIN_SIGN_CHANGES and a2 >= DECAY_RATIO * a1 and a2 >= phi:
+    if omega_ref != 0.0 and changes >= MIN_SIGN_CHANGES and a2 >= DECAY_RATIO * a1 and a2 >= phi:
         mismatch = stats.reference_mismatch(2.0 * math.pi / abs(omega_ref))
         if mismatch is not None and mismatch >= PERIOD_MISMATCH:
             return "chattering"          # a slow oscillation of the loop's own (module docstring)

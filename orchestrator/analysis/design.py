@@ -53,11 +53,17 @@ def of_scenario(sc: "Scenario", given: Optional[Mapping[str, Optional[float]]] =
     ``delay_fraction`` [-], each checked."""
     from scara_cosim.plant import variables as plant_vars
     euler, algorithm = sc.plant["integrator"] == plant_vars.EULER, sc.master["algorithm"]
-    d = Design({key: sc.controller[key] for key in KEYS}, list(sc.warnings),
-               linear.model_for(sc.controller["computation_delay"], algorithm, euler), True,
+    m = sc.experiment["plant_substeps"]
+    warnings = list(sc.warnings)
+    if euler and m != 1:
+        warnings.append(f"plant.integrator = 1 (forward Euler) with experiment.plant_substeps = {m}: the plant takes "
+                        f"{m} Euler steps per sample, which no analysis model describes (model euler is the thesis' "
+                        f"difference model, plant_substeps = 1); the predictions below are not this setup's")
+    d = Design({key: sc.controller[key] for key in KEYS}, warnings,
+               linear.model_for(sc.controller["computation_delay"], algorithm, euler, m), True,
                laws.LAWS[sc.controller["law"]], controller_vars.delay_fraction(sc.controller))
     d = _given(d, given, law, delay_fraction)
-    d.applies = laws.model_for(d.delay_fraction, algorithm, euler)
+    d.applies = laws.model_for(d.delay_fraction, algorithm, euler, m)
     return d
 
 

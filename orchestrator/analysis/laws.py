@@ -169,12 +169,14 @@ def loop_report(law: str, model: str, lam: float, ts: float, gain: float, d: flo
             "gain": float(gain), "stable_lambda_ts_all": [[a, num(b)] for a, b in intervals]}
 
 
-def model_for(delay_fraction: float, algorithm: str, plant_integrator_euler: bool = False) -> Optional[str]:
+def model_for(delay_fraction: float, algorithm: str, plant_integrator_euler: bool = False,
+              plant_substeps: int = 1) -> Optional[str]:
     """The model of a setup: d = 0 under Gauss-Seidel: zoh (euler with the Euler plant); d = 1, or d = 0
-    under Jacobi: zoh_delay; 0 < d < 1 (either master): zoh_fractional; None with the Euler plant and d > 0."""
+    under Jacobi: zoh_delay; 0 < d < 1 (either master): zoh_fractional; None with the Euler plant and d > 0,
+    and with the Euler plant stepped ``plant_substeps`` > 1 times per sample (not the thesis' model)."""
     if 0.0 < delay_fraction < 1.0:
         return None if plant_integrator_euler else FRACTIONAL
-    return linear.model_for(delay_fraction == 1.0, algorithm, plant_integrator_euler)
+    return linear.model_for(delay_fraction == 1.0, algorithm, plant_integrator_euler, plant_substeps)
 
 
 def analyze(lam: float, ts: float, alpha: float, gamma: float, phi: float, law: Any = "thesis",

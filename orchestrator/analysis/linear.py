@@ -216,13 +216,18 @@ def predict(inside_stable: bool, reaching_stable: bool) -> str:
     return "chattering" if reaching_stable else "diverged"
 
 
-def model_for(computation_delay: bool, algorithm: str, plant_integrator_euler: bool = False) -> Optional[str]:
+def model_for(computation_delay: bool, algorithm: str, plant_integrator_euler: bool = False,
+              plant_substeps: int = 1) -> Optional[str]:
     """The model that describes a co-simulation setup, or None when none of the three does.
 
     Gauss-Seidel with a zero-delay controller: ``zoh`` (``euler`` when the plant itself takes one
     forward-Euler step per sample); a delayed controller, or a Jacobi master, which hands the plant
-    the torque of the previous sample: ``zoh_delay`` (None with the forward-Euler plant).
+    the torque of the previous sample: ``zoh_delay`` (None with the forward-Euler plant).  The
+    forward-Euler plant with ``plant_substeps`` m > 1 takes m Euler steps per sample, which is not
+    the thesis' difference model: None (docs/model.md section 1.5).
     """
+    if plant_integrator_euler and plant_substeps != 1:
+        return None
     delayed = computation_delay or algorithm == "jacobi"
     if delayed:
         return None if plant_integrator_euler else "zoh_delay"

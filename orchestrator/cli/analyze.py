@@ -143,7 +143,7 @@ def format_text(r: Mapping[str, Any]) -> str:
     lines += [f"  [{'met' if c['met'] else 'NOT met'}] {c['text']}" for c in r["conditions"].values()]
     if "applies" in r:
         which = (f"model {r['applies']}" if r["applies"]
-                 else "none of the three models (forward-Euler plant, late torque)")
+                 else "none of the models (forward-Euler plant with a late torque or plant_substeps > 1)")
         lines += ["", f"the scenario's setup (master, computation_delay, plant integrator) is {which}"]
     if r["warnings"]:
         lines += ["", "warnings:"] + [f"  {w}" for w in r["warnings"]]

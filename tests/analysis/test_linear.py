@@ -244,6 +244,10 @@ def test_prediction_rule_and_model_of_a_setup():
     assert linear.model_for(True, "gauss-seidel") == "zoh_delay"
     assert linear.model_for(False, "jacobi") == "zoh_delay"
     assert linear.model_for(True, "jacobi", plant_integrator_euler=True) is None
+    # m Euler steps per sample (m > 1) is not the thesis' difference model; the accurate plant does not care
+    assert linear.model_for(False, "gauss-seidel", plant_integrator_euler=True, plant_substeps=2) is None
+    assert linear.model_for(False, "gauss-seidel", plant_integrator_euler=False, plant_substeps=4) == "zoh"
+    assert linear.model_for(True, "gauss-seidel", plant_integrator_euler=False, plant_substeps=4) == "zoh_delay"
 
 
 def test_thesis_table_predictions():

@@ -49,6 +49,11 @@ def test_analyze_takes_a_scenario_object_and_checks_values():
     sc = scara_cosim.load_scenario("thesis-fig25")
     assert scara_cosim.analyze(sc) == scara_cosim.analyze("thesis-fig25")
     assert scara_cosim.analyze(sc)["applies"] == "zoh"
+    # the Euler plant: the euler model with one step per sample, none with two (and a warning says why)
+    assert scara_cosim.analyze("thesis-fig13", overrides={"plant.integrator": 1})["applies"] == "euler"
+    two = scara_cosim.analyze("thesis-fig13", overrides={"plant.integrator": 1, "experiment.plant_substeps": 2})
+    assert two["applies"] is None
+    assert any("plant_substeps = 2" in w and "no analysis model" in w for w in two["warnings"])
     with pytest.raises(scara_cosim.ScenarioError, match=r"controller.alpha = 2.5 is outside"):
         scara_cosim.analyze(alpha=2.5)
 

@@ -42,6 +42,10 @@ def test_the_cap_holds_and_no_model_means_no_change():
     # the Euler plant with a delay: no model describes it
     sc = _sc(x, ["controller.delay_fraction=0.5"])
     assert adaptive_stop.stop_time(sc) == sc.experiment["stop_time"]
+    # the Euler plant with 2 Euler steps per sample: not the thesis' difference model, no model either
+    sc = _sc(x, ["experiment.plant_substeps=2"])
+    assert adaptive_stop.stop_time(sc) == sc.experiment["stop_time"]
+    assert adaptive_stop.stop_time(_sc(x)) > 21.0            # the same loop with one step per sample is slow
 
 
 def test_sweep_records_the_stop_time_used_and_can_turn_it_off(tmp_path_factory, capsys):

@@ -14,8 +14,11 @@ Co-Simulation), for tools that import a single FMU (Simulink, OMEdit, Dymola,
 fmpy.simulate_fmu): fmpy's container FMU holding ScaraPlant.fmu and
 DsmcController.fmu and their six connections.
 
-  parameters   plant.<name>, controller.<name>: every scenario value as start value
+  parameters   plant.<name>, controller.<name> (disturbance.<name>): every scenario
+               value as start value
   outputs      q1 q2 qd1 qd2 qdd1 qdd2 E_kin E_pot E_total x_tip y_tip tau1 tau2 s1 s2
+               (d1 d2 with a [disturbance] section, whose TorqueDisturbance.fmu is
+               nested too, driving the plant's tau_dist1, tau_dist2)
   fixed step   Ts / plant_substeps (the sampling period); communication steps must be
                whole multiples of it
 

@@ -3,14 +3,17 @@
 ``ScaraClosedLoop.fmu`` is an FMI 3.0 Co-Simulation FMU whose binary is fmpy's
 prebuilt ``container_fmu`` (x86_64-linux, x86_64-windows, x86_64/aarch64-darwin);
 ``resources/`` holds the two FMUs, extracted (``resources/ScaraPlant/``,
-``resources/DsmcController/``), and ``container.json`` (components,
+``resources/DsmcController/``; ``resources/TorqueDisturbance/`` too for a
+scenario with a [disturbance] section), and ``container.json`` (components,
 connections, variables).  Its variables:
 
 * ``time`` (value reference 0: the container's convention, never mapped);
-* one parameter per scenario value, ``plant.<name>`` / ``controller.<name>``,
-  start = the scenario's value (the container sets it at instantiation; a host
-  may set another start value), mapped to the nested FMU's parameter;
-* outputs: the arm's (q1 .. y_tip) and the controller's tau1, tau2, s1, s2.
+* one parameter per scenario value, ``plant.<name>`` / ``controller.<name>``
+  (/ ``disturbance.<name>``), start = the scenario's value (the container sets
+  it at instantiation; a host may set another start value), mapped to the
+  nested FMU's parameter;
+* outputs: the arm's (q1 .. y_tip) and the controller's tau1, tau2, s1, s2
+  (and the disturbance's d1, d2, which drive the plant's tau_dist1, tau_dist2).
 
 Fixed internal step: Ts / plant_substeps (= the sampling period Ts when
 plant_substeps = 1); a host's communication step must be a whole multiple of it.
@@ -51,6 +54,7 @@ MODEL_NAME = "ScaraClosedLoop"
 EXPOSED: Dict[str, Tuple[str, ...]] = {
     ssp.PLANT: ("q1", "q2", "qd1", "qd2", "qdd1", "qdd2", "E_kin", "E_pot", "E_total", "x_tip", "y_tip"),
     ssp.CONTROLLER: ("tau1", "tau2", "s1", "s2"),
+    ssp.DISTURBANCE: ("d1", "d2"),               # only with a [disturbance] section
 }
 # torque first (see above): controller -> plant, then plant -> controller
 CONNECTIONS = tuple(c for c in ssp.CONNECTIONS if c[0] == ssp.CONTROLLER) + \
@@ -76,7 +80,8 @@ def configuration(sc: Scenario, fmu_paths: Dict[str, Path]):
     from fmpy.model_description import CoSimulation, DefaultExperiment, ModelDescription, ModelVariable, Unknown
 
     comps, mds, variables = {}, {}, {}
-    for comp in (ssp.PLANT, ssp.CONTROLLER):
+    present = ssp.components(sc)                 # plant, controller (, disturbance)
+    for comp in present:
         model = ssp.MODELS[comp]
         path = Path(fmu_paths[model])
         md = read_model_description(str(path))
@@ -85,8 +90,9 @@ def configuration(sc: Scenario, fmu_paths: Dict[str, Path]):
     own = [ModelVariable(name="time", type="Float64", causality="independent", variability="continuous",
                          description="Simulation time", unit="s")]
     mappings = {}
-    for comp, values in ((ssp.PLANT, sc.plant), (ssp.CONTROLLER, sc.controller)):
-        for name, value in values.items():
+    values_of = {ssp.PLANT: sc.plant, ssp.CONTROLLER: sc.controller, ssp.DISTURBANCE: sc.disturbance}
+    for comp in present:
+        for name, value in (values_of[comp] or {}).items():
             v = variables[comp][name]
             cv = ModelVariable(name=f"{comp}.{name}", type=_TYPE3[v.type], causality="parameter",
                                variability="fixed", initial="exact", description=v.description,
@@ -94,8 +100,8 @@ def configuration(sc: Scenario, fmu_paths: Dict[str, Path]):
             own.append(cv)
             mappings[cv] = [(comps[comp], v)]
     outputs = []
-    for comp, names in EXPOSED.items():
-        for name in names:
+    for comp in present:
+        for name in EXPOSED[comp]:
             v = variables[comp][name]
             cv = ModelVariable(name=name, type="Float64", causality="output", variability="continuous",
                                description=f"{comp}.{name}: {v.description}", unit=v.unit)
@@ -103,7 +109,9 @@ def configuration(sc: Scenario, fmu_paths: Dict[str, Path]):
             outputs.append(cv)
             mappings[cv] = [(comps[comp], v)]
     connections = []
-    for a, ca, b, cb in CONNECTIONS:
+    # the disturbance's connections last: it has no inputs, and the container applies every connection
+    # after every FMU stepped, so d(t) drives the plant over [t, t + h], as in our master
+    for a, ca, b, cb in CONNECTIONS + (ssp.DISTURBANCE_CONNECTIONS if sc.disturbance is not None else ()):
         va, vb = variables[a][ca], variables[b][cb]
         connections.append(Connection(comps[a], [attrs.evolve(va, type=_TYPE3[va.type])],
                                       comps[b], [attrs.evolve(vb, type=_TYPE3[vb.type])]))
@@ -133,21 +141,23 @@ def configuration(sc: Scenario, fmu_paths: Dict[str, Path]):
 
 def export(sc: Scenario, out: Path, fmu_paths: Dict[str, Path]) -> Path:
     """Write the closed loop of ``sc`` as one FMU to ``out`` (written whole; the same scenario and
-    FMUs give the same file, byte for byte).  ``fmu_paths``: model name -> FMU (FMI 2.0 or 3.0)."""
+    FMUs give the same file, byte for byte).  ``fmu_paths``: model name -> FMU (FMI 2.0 or 3.0);
+    TorqueDisturbance is needed only for a scenario with a [disturbance] section."""
     from fmpy.container_fmu.cli import create_container_fmu
 
     from scara_cosim.controller import variables as controller_vars
+    from scara_cosim.disturbance import variables as dist_vars
     from scara_cosim.fmutools.fmu_files import open_fmu
     from scara_cosim.plant import variables as plant_vars
 
     out = check_target(out)
-    if sc.disturbance is not None:
-        raise UserError(f"scenario {sc.name}: export-fmu holds the plant and the controller only; a "
-                        "[disturbance] section (the TorqueDisturbance FMU) is not supported in the single FMU yet "
-                        "(use export-ssp for the three-FMU system)")
-    required = {ssp.PLANT: plant_vars.ROWS.keys(), ssp.CONTROLLER: controller_vars.ROWS.keys()}
-    for comp in (ssp.PLANT, ssp.CONTROLLER):
+    required = {ssp.PLANT: plant_vars.ROWS.keys(), ssp.CONTROLLER: controller_vars.ROWS.keys(),
+                ssp.DISTURBANCE: dist_vars.ROWS.keys()}
+    for comp in ssp.components(sc):
         model = ssp.MODELS[comp]
+        if model not in fmu_paths:
+            raise UserError(f"scenario {sc.name} has a [{comp}] section: export-fmu needs {model}.fmu "
+                            f"(build it with `scara-cosim build`)")
         open_fmu(Path(fmu_paths[model]), model, required[comp])       # the right FMUs, complete
     config = configuration(sc, fmu_paths)
     with tempfile.TemporaryDirectory(prefix="scara_container_") as tmp:

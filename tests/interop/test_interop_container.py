@@ -216,3 +216,34 @@ def test_a_fractional_delay_runs_in_the_container_on_the_finer_grid(fmu_dir, tmp
     d, where = _diff(res, ours(fmu_dir, ssp.fixed_step_scenario(sc), "gauss-seidel"))
     print(f"container, d = 0.3: vs our run with plant_substeps = 10: max |diff| = {d:.3g} ({where})")
     assert d <= TOL, (d, where)
+
+
+def test_a_disturbed_scenario_holds_the_disturbance_fmu_and_equals_our_run(fmu_dir, tmp_path):
+    """robust-step-disturbance (steps of 10, 5 N.m from t = 10 s) in delay mode: three nested FMUs,
+    the disturbance's d1, d2 drive the plant's tau_dist1, tau_dist2; equal to our run over 12 s."""
+    sc = scenario.load("robust-step-disturbance", ["controller.computation_delay=true", "experiment.stop_time=12.0"])
+    path = container.export(sc, tmp_path / "disturbed.fmu", default_paths(fmu_dir))
+    assert validate_fmu(str(path)) == []
+    with zipfile.ZipFile(path) as zf:
+        names = set(zf.namelist())
+        config = json.loads(zf.read("resources/container.json"))
+    assert any(n.startswith("resources/TorqueDisturbance/") for n in names)
+    v = {x.name: x for x in fmpy.read_model_description(str(path)).modelVariables}
+    assert float(v["disturbance.amplitude1"].start) == 10.0 and int(v["disturbance.kind"].start) == 1
+    assert "d1" in v and v["d1"].causality == "output"
+    assert len(config["connections"]) == 8
+    res = _simulate(path, sc)
+    ref = ours(fmu_dir, sc, "gauss-seidel")
+    d, where = _diff(res, ref, OUTPUTS + ("d1", "d2"))
+    assert d <= TOL, (d, where)
+    # the step acts: before t_start the disturbance is 0, after it (10, 5) N.m reach the plant
+    t = res["time"]
+    assert np.all(res["d1"][t < 9.99] == 0.0) and np.all(res["d1"][t > 10.01] == 10.0)
+    assert np.all(res["d2"][t > 10.01] == 5.0)
+    # and it moves the arm: the same scenario with kind = none differs after t_start only
+    calm = container.export(scenario.load("robust-step-disturbance", ["controller.computation_delay=true",
+                                                                      "experiment.stop_time=12.0", "disturbance.kind=0"]),
+                            tmp_path / "calm.fmu", default_paths(fmu_dir))
+    res0 = _simulate(calm, sc)
+    gap = np.abs(res["q1"] - res0["q1"])
+    assert gap[t < 10.0].max() <= TOL and gap[t > 11.0].max() > 1e-6

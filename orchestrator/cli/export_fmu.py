@@ -50,7 +50,7 @@ def register(sub) -> None:
 def run(args: argparse.Namespace) -> int:
     from scara_cosim.fmutools import build
     from scara_cosim.fmutools.fmu_files import default_paths
-    from scara_cosim.interop import container
+    from scara_cosim.interop import container, ssp
 
     sc = scenario.load(args.scenario, args.sets)
     out = container.check_target(args.out)
@@ -60,6 +60,6 @@ def run(args: argparse.Namespace) -> int:
     fmu_dir = build.ensure_fmus(args.fmus, args.quiet)
     container.export(sc, out, default_paths(fmu_dir))
     if not args.quiet:
-        print(f"wrote {out} (scenario {sc.name}: FMI 3.0 container of plant and controller; fixed step "
-              f"{sc.Ts / sc.experiment['plant_substeps']!r} s, stop_time = {sc.experiment['stop_time']!r} s)")
+        print(f"wrote {out} (scenario {sc.name}: FMI 3.0 container of {', '.join(ssp.components(sc))}; fixed step "
+              f"{sc.Ts / ssp.fixed_substeps(sc)!r} s, stop_time = {sc.experiment['stop_time']!r} s)")
     return 0

@@ -66,6 +66,7 @@ class Sensor:
 
     def __init__(self, fx: Effects, Ts: float) -> None:
         self.fx, self.Ts = fx, Ts
+        self.ideal = fx.ideal_sampling      # measure() returns its arguments (read once, not per sample)
         self.dq = quantum(fx.encoder_counts) if fx.encoder_counts else 0.0
         self.rng = random.Random(fx.noise_seed)
         self.prev: Optional[Tuple[float, float]] = None    # q^(k-1); None before sample 0
@@ -79,9 +80,9 @@ class Sensor:
 
     def measure(self, k: int, q1: float, q2: float, qd1: float, qd2: float) -> Tuple[float, float, float, float]:
         """(q1, q2, qd1, qd2) as the controller sees them at sample k [rad, rad/s] (not committed)."""
-        fx = self.fx
-        if fx.ideal_sampling:
+        if self.ideal:
             return q1, q2, qd1, qd2
+        fx = self.fx
         if fx.noise_q > 0.0:
             n1, n2 = self._noise_of(k)
             q1, q2 = q1 + n1, q2 + n2

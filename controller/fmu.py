@@ -68,6 +68,7 @@ class DsmcController(Fmi2Slave):
         self._at = False            # the current time is a sample instant
         self._live = False          # feedthrough at a sample instant: the outputs follow the inputs
         self._delay = False         # computation_delay (fixed at initialisation)
+        self._tol = 0.0             # _TIME_TOL * Ts (set at initialisation)
         shell.register(self, variables.TABLE, "controller", self.state, self._output)
         shell.index_variables(self, _OUTPUTS)
 
@@ -92,6 +93,7 @@ class DsmcController(Fmi2Slave):
         self._sets_on_arrival = self.state.input_sets
         self.state.initialized = True
         self._delay = self.d > 0.0
+        self._tol = _TIME_TOL * self.law.Ts
         self._arrived()
 
     # -- outputs -----------------------------------------------------------
@@ -133,7 +135,7 @@ class DsmcController(Fmi2Slave):
             else:
                 sample = self.held      # None before initialisation: the slow path below
             if vrs == self._out_vrs:
-                return list(sample)
+                return [*sample]
             pos = self._out_vr
             return [sample[pos[vr]] for vr in vrs]
         except Exception:
@@ -146,46 +148,55 @@ class DsmcController(Fmi2Slave):
     # -- stepping ----------------------------------------------------------
     def do_step(self, current_time: float, step_size: float) -> bool:
         try:                        # guarded here, not by guard_entry_points (one call frame less)
-            Ts = self.law.Ts
+            Ts = self.law.Ts        # AttributeError before initialisation: refused below
+            tol = self._tol         # _TIME_TOL * Ts
             if not step_size > 0.0:
                 self.log(f"controller: doStep step size {step_size!r} s must be > 0", Fmi2Status.error)
                 return False
             t = self.t
-            if abs(current_time - t) > _TIME_TOL * max(Ts, abs(t)):
+            at = abs(t)
+            if abs(current_time - t) > _TIME_TOL * (at if at > Ts else Ts):     # max(Ts, |t|)
                 self.log(f"controller: doStep at t = {current_time!r} s, but the controller is at "
                          f"t = {t!r} s", Fmi2Status.error)
                 return False
             at_instant = self._at
-            k_next = self.k + 1 if at_instant else self.k
+            k = self.k
+            k_next = k + 1 if at_instant else k
             t_end = current_time + step_size
-            if t_end > k_next * Ts + _TIME_TOL * Ts:
+            if t_end > k_next * Ts + tol:
                 self.log(f"controller: the step from t = {current_time!r} s of {step_size!r} s crosses the "
                          f"sample instant {k_next * Ts!r} s without landing on it (Ts = {Ts!r} s): every "
                          f"sample instant k Ts must be a communication point", Fmi2Status.error)
                 return False
             d = self.d
             if 0.0 < d < 1.0:
-                t_switch = (self.k + d) * Ts if at_instant else (self.t_switch if self.pending is not None else None)
-                if t_switch is not None and t_end > t_switch + _TIME_TOL * Ts:
+                t_switch = (k + d) * Ts if at_instant else (self.t_switch if self.pending is not None else None)
+                if t_switch is not None and t_end > t_switch + tol:
                     self.log(f"controller: the step from t = {current_time!r} s of {step_size!r} s crosses "
                              f"t_k + d Ts = {t_switch!r} s (delay_fraction d = {d!r}, Ts = {Ts!r} s), where the "
                              f"torque of the sample at t_k starts to act, without landing on it: with a "
                              f"fractional delay every t_k + d Ts must be a communication point", Fmi2Status.error)
                     return False
+            state = self.state
             if at_instant:
-                sample = self._current()
+                if self._cache_k == k and self._cache_sets == state.input_sets:
+                    sample = self._cache            # what get_real computed from these inputs
+                else:
+                    sample = self._current()
                 self.law.commit(sample)
                 self.sensor.commit(self._measured)
                 if self._delay:
                     self.pending = sample
-                    self.t_switch = (self.k + d) * Ts
+                    self.t_switch = (k + d) * Ts
                 else:
                     self.held = sample
-                self.k = k_next
+                self.k = k = k_next
             self.t = t_end
-            self._sets_on_arrival = self.state.input_sets
-            self._arrived()
-            if self.pending is not None and abs(self.t - self.t_switch) <= _TIME_TOL * Ts:
+            self._sets_on_arrival = state.input_sets
+            # _arrived(), written out: a sample instant now? feedthrough there?
+            self._at = at_instant = abs(t_end - k * Ts) <= tol
+            self._live = at_instant and not self._delay
+            if self.pending is not None and abs(t_end - self.t_switch) <= tol:
                 self.held, self.pending = self.pending, None
             return True
         except BaseException as exc:    # KeyboardInterrupt too: pythonfmu over-releases for any

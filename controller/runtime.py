@@ -41,6 +41,8 @@ def make_sensor(c: Dict[str, Any]) -> effects.Sensor:
 
 def limit(sample: signals.Sample, fx: effects.Effects) -> signals.Sample:
     """``sample`` with its torques through the amplifier's limits (s, e, q_d as computed)."""
+    if fx.tau_max1 == 0.0 and fx.tau_max2 == 0.0:      # no limits: saturate() would return the torques
+        return sample
     tau1, tau2 = effects.saturate(sample.tau1, sample.tau2, fx)
     if tau1 is sample.tau1 and tau2 is sample.tau2:
         return sample

@@ -92,7 +92,8 @@ class ScaraPlant(Fmi2Slave):
                 self.log(f"plant: doStep step size {step_size!r} s must be > 0", Fmi2Status.error)
                 return False
             t = self.t
-            if abs(current_time - t) > 1e-9 * max(1.0, abs(t)):
+            at = abs(t)
+            if abs(current_time - t) > 1e-9 * (at if at > 1.0 else 1.0):     # max(1, |t|)
                 self.log(f"plant: doStep at t = {current_time!r} s, but the plant is at t = {t!r} s",
                          Fmi2Status.error)
                 return False

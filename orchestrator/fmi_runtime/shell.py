@@ -230,7 +230,7 @@ def get_real(slave: Any, vrs: Sequence[int]) -> Any:
     try:
         out = slave._out
         if vrs == slave._out_vrs and out is not None:
-            return list(out)
+            return [*out]
         pos = slave._out_vr
         return [out[pos[vr]] for vr in vrs]
     except Exception:                   # not an output, not a reference, not initialised

@@ -110,6 +110,7 @@ class _Slave:
         self.echo = None          # what fmi2Instantiate logs goes into the error below, if it fails
         self.messages: List[str] = []
         self.alive = False
+        self.used = False         # initialised by a run since it was instantiated or reset
         cwd = os.getcwd()
         fmi3 = fmu.model_description.fmiVersion.startswith("3.")
         if fmi3:       # an FMI 3.0 FMU behind the same calls (cosim/fmi3_slave.py)
@@ -245,7 +246,6 @@ class Master:
         self.ctrl: Optional[_Slave] = None
         self.dist: Optional[_Slave] = None
         self._active: tuple = ()           # the instances the current run uses
-        self._used = False
         # preallocated exchange buffers
         # y and u (controller outputs, then the disturbance's) side by side: a sink copies a row in one go
         both = _array(len(PLANT_OUT) + len(CTRL_OUT) + len(DIST_OUT))
@@ -269,7 +269,6 @@ class Master:
             except BaseException:
                 self.close()
                 raise
-        self._used = False
 
     @property
     def guids(self) -> Dict[str, str]:
@@ -283,23 +282,25 @@ class Master:
         return (self.plant, self.ctrl, self.dist)
 
     # -- lifecycle ---------------------------------------------------------
-    def _fresh_instances(self) -> None:
-        """Instantiate the FMUs, or reset the live ones (fmi2Reset) for the next run."""
+    def _fresh_instances(self, with_dist: bool = True) -> None:
+        """Instantiate the FMUs, or reset the live ones that a run has used (fmi2Reset) for the
+        next run; the disturbance's only ``with_dist`` (a run without one leaves it untouched)."""
         todo = [("plant", self.plant_file, "plant"), ("ctrl", self.ctrl_file, "controller")]
-        if self.dist_file is not None:
+        if self.dist_file is not None and with_dist:
             todo.append(("dist", self.dist_file, "disturbance"))
         for attr, fmu_file, name in todo:
             inst = getattr(self, attr)
-            if inst is not None and inst.alive and self._used:
+            if inst is not None and inst.alive:
+                if not inst.used:
+                    continue
                 try:
                     inst.slave.reset()
                     inst.messages.clear()
+                    inst.used = False
                     continue
                 except Exception:
                     inst.close()
-            if inst is None or not inst.alive:
-                setattr(self, attr, _Slave(fmu_file, name, self.echo))
-        self._used = True
+            setattr(self, attr, _Slave(fmu_file, name, self.echo))
 
     def close(self) -> None:
         """Terminate and free the instances."""
@@ -322,7 +323,7 @@ class Master:
         Ctrl-C raises KeyboardInterrupt between FMU calls (``deferred_interrupts``)."""
         with deferred_interrupts():
             try:
-                self._fresh_instances()
+                self._fresh_instances(sc.disturbance is not None)
                 return self._run(sc, cast(_Slave, self.plant), cast(_Slave, self.ctrl), sink, progress)
             except KeyboardInterrupt:
                 # without a deferring handler (not the main thread) the FMUs may be mid-call
@@ -344,6 +345,8 @@ class Master:
                                 f"given no TorqueDisturbance FMU")
             dist = self.dist
         self._active = (plant, ctrl) + ((dist,) if dist is not None else ())
+        for inst in self._active:
+            inst.used = True                 # reset before the next run that needs it
         try:
             fmus = [(plant, sc.plant, plant_vars.TABLE), (ctrl, sc.controller, controller_vars.TABLE)]
             if dist is not None:     # first: the plant starts with d(0) at its inputs (as libcosim does)

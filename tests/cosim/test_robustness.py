@@ -66,6 +66,27 @@ def test_a_scenario_without_a_disturbance_section_runs_two_fmus(master, tmp_path
     assert set(summary["fmu_guids"]) == {"ScaraPlant", "DsmcController", "TorqueDisturbance"}
 
 
+def test_runs_without_a_disturbance_leave_its_instance_alone_and_the_next_disturbed_run_is_fresh(master, tmp_path):
+    """The master resets only the instances a run needs and a run has used: a disturbed run, two
+    undisturbed ones (the disturbance instance not reset), then the disturbed run again gives the
+    first one's rows bit for bit; and the undisturbed run gives the same rows either side."""
+    step = ["disturbance.kind=step", "disturbance.amplitude1=10.0", "disturbance.t_start=0.5"]
+    _, d1 = _run(master, tmp_path, "d1", step)
+    dist, resets = master.dist, []
+    reset = dist.slave.reset
+    dist.slave.reset = lambda: (resets.append(1), reset())[1]
+    try:
+        _, p1 = _run(master, tmp_path, "p1", [])
+        _, p2 = _run(master, tmp_path, "p2", [])
+        assert master.dist is dist and not resets                  # untouched by p1, p2
+        _, d2 = _run(master, tmp_path, "d2", step)
+        assert master.dist is dist and len(resets) == 1            # reset once, before d2
+    finally:
+        del dist.slave.reset
+    assert np.array_equal(d1, d2) and np.array_equal(p1, p2)
+    assert np.any(d1[:, C["d1"]]) and not np.array_equal(d1[:, 1:12], p1[:, 1:12])
+
+
 # -- the effects ---------------------------------------------------------------------------------
 def test_noise_is_the_same_for_the_same_seed_and_differs_for_another(master, tmp_path):
     noisy = ["controller.noise_q=1e-3", "controller.rate_source=1"]

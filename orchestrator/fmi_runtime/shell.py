@@ -22,7 +22,8 @@ _KINDS = {spec.REAL: Real, spec.INTEGER: Integer, spec.BOOLEAN: Boolean}
 class State:
     """Parameter and input values of one FMU instance, and whether it is initialised."""
 
-    def __init__(self, table: Iterable[spec.Variable]) -> None:
+    def __init__(self, table: Sequence[spec.Variable]) -> None:
+        self.table = table      # the variables, in the order register() registers them
         self.params: Dict[str, Any] = {v.name: v.start for v in table if v.causality == spec.PARAMETER}
         names = [v.name for v in table if v.causality == spec.INPUT]
         # input values as one flat list, in table order; ``slot[name]`` is a name's index in it
@@ -164,32 +165,46 @@ def index_variables(slave: Any, outputs: Sequence[str] = ()) -> None:
     slave._real_get = {vr: v.getter for vr, v in slave.vars.items() if isinstance(v, Real)}
     slave._real_set = {vr: v.setter for vr, v in slave.vars.items()
                        if isinstance(v, Real) and v.setter is not None}
+    # the tables below depend only on the variables (registered from the state's table, in its
+    # order): built once per class (fmi2Reset re-runs the constructor before every run of a sweep)
+    key = (tuple(outputs), slave.state.table, len(slave.vars))
+    cache = type(slave).__dict__.get("_vr_tables")
+    if cache is None or cache[0] != key:
+        cache = (key, _vr_tables(slave, outputs))
+        type.__setattr__(type(slave), "_vr_tables", cache)
+    slave._out_vr, slave._in_vr, slave._out_vrs, slave._in_spans = cache[1]
+    slave._last_set = (None, 0, 0)
+    if not hasattr(slave, "_out"):
+        slave._out = None
+
+
+def _vr_tables(slave: Any, outputs: Sequence[str]) -> Tuple[list, list, list, dict]:
+    """(vr -> index into slave._out or None, vr -> index into state.u or None, the Real outputs'
+    vrs in order, runs of consecutive input vrs -> (first slot, last slot + 1)); never changed after."""
     n = max(slave.vars) + 1 if slave.vars else 0
     out_pos = {name: i for i, name in enumerate(outputs)}
     slot = slave.state.slot
-    slave._out_vr = [None] * n      # vr -> index into slave._out (Real outputs), else None
-    slave._in_vr = [None] * n       # vr -> index into state.u (Real inputs), else None
+    out_vr: list = [None] * n       # vr -> index into slave._out (Real outputs), else None
+    in_vr: list = [None] * n        # vr -> index into state.u (Real inputs), else None
     for vr, v in slave.vars.items():
         if isinstance(v, Real):
             if v.name in out_pos:
-                slave._out_vr[vr] = out_pos[v.name]
+                out_vr[vr] = out_pos[v.name]
             elif v.name in slot and v.causality == Fmi2Causality.input:
-                slave._in_vr[vr] = slot[v.name]
+                in_vr[vr] = slot[v.name]
     # the common requests: every Real output in order (served whole), and runs of consecutive
     # inputs (set as one slice)
     vr_of = {v.name: vr for vr, v in slave.vars.items()}
-    slave._out_vrs = [vr_of[name] for name in outputs]
-    ins = sorted((vr, slave._in_vr[vr]) for vr in range(n) if slave._in_vr[vr] is not None)
-    slave._in_spans = {}           # (vr, vr + 1, ...) -> (first slot, last slot + 1) of consecutive inputs
+    out_vrs = [vr_of[name] for name in outputs]
+    ins = sorted((vr, in_vr[vr]) for vr in range(n) if in_vr[vr] is not None)
+    spans = {}
     for a in range(len(ins)):
         for b in range(a, len(ins)):
             run = ins[a:b + 1]
             if all(run[i + 1][0] == run[i][0] + 1 and run[i + 1][1] == run[i][1] + 1
                    for i in range(len(run) - 1)):
-                slave._in_spans[tuple(vr for vr, _ in run)] = (run[0][1], run[-1][1] + 1)
-    slave._last_set = (None, 0, 0)
-    if not hasattr(slave, "_out"):
-        slave._out = None
+                spans[tuple(vr for vr, _ in run)] = (run[0][1], run[-1][1] + 1)
+    return out_vr, in_vr, out_vrs, spans
 
 
 def get_real_slow(slave: Any, vrs: Sequence[int]) -> Any:

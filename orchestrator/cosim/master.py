@@ -53,7 +53,7 @@ from scara_cosim.cosim.scenario import Scenario
 from scara_cosim.disturbance import variables as dist_vars
 from scara_cosim.errors import UserError
 from scara_cosim.fmi_runtime import spec
-from scara_cosim.fmutools import pythonfmu_exit
+from scara_cosim.fmutools import gil_calls, pythonfmu_exit
 from scara_cosim.fmutools.fmu_files import FmuFile, default_paths, open_fmu
 from scara_cosim.plant import variables as plant_vars
 
@@ -205,12 +205,12 @@ def _one_line(text: str) -> str:
 
 
 def _checked(slave, name: str) -> Callable:
-    """fmpy's raw ctypes function ``name`` (no per-call logging wrapper); it returns the status,
-    which the caller checks (``_failed`` above warning)."""
+    """fmpy's raw ctypes function ``name`` (no per-call logging wrapper), called with the GIL held
+    (fmutools/gil_calls.py); it returns the status, which the caller checks (``_failed`` above warning)."""
     raw = getattr(slave, "_functions", {}).get(name)
     if raw is None:                      # another fmpy layout: its own checked wrapper
         return getattr(slave, name)
-    return raw
+    return gil_calls.holding_gil(raw)
 
 
 def _failed(name: str, status: int):

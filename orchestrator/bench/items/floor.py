@@ -4,10 +4,11 @@ per-sample FMI overhead in units of it.
 A trivial FMU (one Real input u, one Real output y; do_step copies u to y; get_real and
 set_real overridden to return / store the value directly) is built with pythonfmu in a
 temporary folder at bench time, and its fmi2SetReal / fmi2DoStep / fmi2GetReal are timed
-through fmpy's raw ctypes functions with preallocated arrays and the status checked, the way
-``cosim.master`` calls ours.  In the same child process, alternating round by round, the
-default scenario is co-simulated (runner.simulate, no result folder) and run in-process
-(cosim.direct).  Headline: (co-simulation - direct) per sample / (6 x floor per call).
+through the functions ``cosim.master`` calls ours through (``master._checked``: fmpy's raw
+ctypes functions, called with the GIL held), with preallocated arrays and the status checked.
+In the same child process, alternating round by round, the default scenario is co-simulated
+(runner.simulate, no result folder) and run in-process (cosim.direct).  Headline:
+(co-simulation - direct) per sample / (6 x floor per call).
 """
 from __future__ import annotations
 
@@ -80,6 +81,14 @@ def build_probe(folder: Path, variant: str) -> Path:
         sys.path[:] = path
 
 
+def _as_master_calls(slave: Any, name: str) -> Any:
+    """The FMI function ``name`` of ``slave`` exactly as cosim.master fetches its own (fmpy's raw
+    ctypes function, called with the GIL held: fmutools/gil_calls.py)."""
+    from scara_cosim.cosim import master
+
+    return master._checked(slave, name)
+
+
 class Probe:
     """One instance of the trivial FMU, initialised, called through fmpy's raw functions."""
 
@@ -108,8 +117,7 @@ class Probe:
     def calls(self, n: int) -> Dict[str, float]:
         """Seconds per call of setReal, doStep, getReal (one value each), n of each, in this order
         per iteration, each call timed alone (the timer's own cost subtracted)."""
-        f = self.slave._functions
-        set_, step, get = f["fmi2SetReal"], f["fmi2DoStep"], f["fmi2GetReal"]
+        set_, step, get = (_as_master_calls(self.slave, f) for f in ("fmi2SetReal", "fmi2DoStep", "fmi2GetReal"))
         c = self.slave.component
         vu, vy = (ctypes.c_uint * 1)(self.vr_u), (ctypes.c_uint * 1)(self.vr_y)
         buf = (ctypes.c_double * 1)()
@@ -144,8 +152,7 @@ class Probe:
 
     def wide(self, n: int, width: int) -> Dict[str, float]:
         """Seconds per getReal / setReal of ``width`` values (the one variable repeated)."""
-        f = self.slave._functions
-        set_, get = f["fmi2SetReal"], f["fmi2GetReal"]
+        set_, get = (_as_master_calls(self.slave, f) for f in ("fmi2SetReal", "fmi2GetReal"))
         c = self.slave.component
         vu = (ctypes.c_uint * width)(*([self.vr_u] * width))
         vy = (ctypes.c_uint * width)(*([self.vr_y] * width))

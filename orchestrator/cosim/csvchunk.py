@@ -3,7 +3,7 @@
 ``np.savetxt(fmt="%.17g")`` formats each value in Python (about 0.45 us a value
 here, 9 us a row of 20): a quarter of a co-simulation's time.  orjson formats
 doubles in native code with the shortest decimal that reads back to the same
-double (Ryu), about 20 ns a value.  Rows holding a non-finite value (orjson
+double (Ryu), about 20 ns a value (15 ns reading them straight from the numpy array).  Rows holding a non-finite value (orjson
 writes those as null) are formatted with "%.17g" as before ("nan", "inf").
 Either way ``float(text) == value`` for every value: np.loadtxt reads the exact
 doubles back.
@@ -48,7 +48,11 @@ def format_rows(block: np.ndarray) -> bytes:
         return _percent_rows(block)
     finite = np.isfinite(block).all(axis=1)
     if finite.all():
-        return orjson.dumps(block.tolist())[2:-2].replace(b"],[", b"\n") + b"\n"
+        # the array itself (orjson reads the doubles from its buffer: no Python float per value,
+        # the same text as for block.tolist()); its rows "[a,b],[c,d]" become lines by split/join
+        # (about twice as fast as bytes.replace here)
+        text = orjson.dumps(np.ascontiguousarray(block, dtype=np.float64), option=orjson.OPT_SERIALIZE_NUMPY)
+        return b"\n".join(text[2:-2].split(b"],[")) + b"\n"
     out = []
     start = 0
     bad = np.flatnonzero(~finite)

@@ -117,7 +117,19 @@ class ArmIntegrator:
         if not (self.m1 and self.m2):
             a1, a2, _, _ = self._solve((q1, q2, v1, v2), u1, u2, self.m1, self.m2)
             return a1, a2
-        j11, j12, j22, w1, w2 = self._terms_at(q1, q2, v1, v2)
+        # _terms_at written out (one call frame less per stage; the same arithmetic, bit for bit:
+        # tests/plant/test_integrator.py compares the two)
+        self.n_eval += 1
+        k = self.k
+        bc = k.b * cos(q2)
+        h = k.b * sin(q2)
+        w1 = -h * (2.0 * v1 + v2) * v2 + self.b1 * v1
+        w2 = h * v1 * v1 + self.b2 * v2
+        if self.gravity:
+            s12 = k.g2c * sin(q1 + q2)
+            w1 += k.g1c * sin(q1) + s12
+            w2 += s12
+        j11, j12, j22 = k.a + 2.0 * bc, k.d + bc, k.d
         f1, f2 = self._f
         r1 = u1 - w1
         r2 = u2 - w2
@@ -276,7 +288,8 @@ class ArmIntegrator:
         h = self.h if self.h > 0.0 else self._initial_step(y, k0, t1 - t0)
         steps = 0
         event_iter = 0
-        t_last = t1 - 1e-12 * max(1.0, abs(t1))     # a step reaching this far ends at t1
+        t_abs = abs(t1)
+        t_last = t1 - 1e-12 * (t_abs if t_abs > 1.0 else 1.0)     # a step reaching this far ends at t1
         coulomb = self.coulomb
         while t < t1:
             steps += 1
@@ -297,7 +310,7 @@ class ArmIntegrator:
                     raise IntegrationError(f"step size underflow at t = {t!r} s (state {y})")
                 h = hh_new
                 continue
-            theta = self._crossing(y, k0, y1, k1, hh)
+            theta = self._crossing(y, k0, y1, k1, hh) if coulomb else 1.0
             if theta < 1.0 and event_iter < _MAX_EVENT_ITER:
                 # land on the zero crossing: redo the step with the located fraction
                 event_iter += 1

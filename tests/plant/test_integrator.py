@@ -413,3 +413,28 @@ def test_euler_integrator_is_one_forward_euler_step():
     expect = np.array(y0) + h * np.array([y0[2], y0[3], a[0], a[1]])
     assert np.abs(np.array(ig.y) - expect).max() <= 1e-14
     assert ig.n_eval == 1
+
+
+@pytest.mark.parametrize("grav", [0.0, 9.81])
+def test_rate_written_out_equals_the_solve_of_the_terms_bit_for_bit(grav):
+    """_rate (the DP5 stages' derivative, _terms_at written out) and _solve of _terms_at give the
+    same accelerations to the last bit, and each counts one evaluation, over random states, torques
+    and sliding modes (with viscous and Coulomb friction)."""
+    import random
+
+    k = dynamics.coefficients(10.0, 5.0, 1.0, 0.5, 1.0, 0.5, 0.3, grav)
+    rng = random.Random(4)
+    for m1, m2 in ((1, 1), (-1, 1), (1, -1), (-1, -1)):
+        a = integrator.ArmIntegrator(k, (0.3, 0.2), (0.1, 0.05), 1e-9, 1e-12, (0.0, 0.0, float(m1), float(m2)))
+        b = integrator.ArmIntegrator(k, (0.3, 0.2), (0.1, 0.05), 1e-9, 1e-12, (0.0, 0.0, float(m1), float(m2)))
+        assert (a.m1, a.m2) == (m1, m2)
+        for _ in range(200):
+            q1, q2 = rng.uniform(-7, 7), rng.uniform(-7, 7)
+            v1, v2 = rng.uniform(-30, 30), rng.uniform(-30, 30)
+            u1, u2 = rng.uniform(-500, 500), rng.uniform(-500, 500)
+            n_a, n_b = a.n_eval, b.n_eval
+            got = a._rate(q1, q2, v1, v2, u1, u2)
+            b._cache = None
+            want = b._solve((q1, q2, v1, v2), u1, u2, m1, m2)[:2]
+            assert got == want and all(math.copysign(1, x) == math.copysign(1, y) for x, y in zip(got, want))
+            assert a.n_eval - n_a == 1 and b.n_eval - n_b == 1

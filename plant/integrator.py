@@ -161,8 +161,20 @@ class ArmIntegrator:
 
     def accel(self, y: State, u1: float, u2: float) -> Tuple[float, float]:
         """Joint accelerations [rad/s^2] at state y under the current friction modes."""
-        a1, a2, _, _ = self._solve(y, u1, u2, self.m1, self.m2)
-        return a1, a2
+        if not (self.m1 and self.m2):
+            a1, a2, _, _ = self._solve(y, u1, u2, self.m1, self.m2)
+            return a1, a2
+        # every joint sliding: _solve's first branch written out (its f1, f2 are self._f), the
+        # terms from the cache when y is the state they were computed at (two call frames less)
+        cache = self._cache
+        j11, j12, j22, w1, w2 = cache[1] if cache is not None and cache[0] is y else self._terms(y)
+        f1, f2 = self._f
+        r1 = u1 - w1
+        r2 = u2 - w2
+        r1 -= f1
+        r2 -= f2
+        det = j11 * j22 - j12 * j12
+        return (j22 * r1 - j12 * r2) / det, (j11 * r2 - j12 * r1) / det
 
     # -- friction modes ----------------------------------------------------
     def _choose_modes(self, y: State, u1: float, u2: float) -> None:

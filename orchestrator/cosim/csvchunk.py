@@ -3,8 +3,9 @@
 ``np.savetxt(fmt="%.17g")`` formats each value in Python (about 0.45 us a value
 here, 9 us a row of 20): a quarter of a co-simulation's time.  orjson formats
 doubles in native code with the shortest decimal that reads back to the same
-double (Ryu), about 20 ns a value (15 ns reading them straight from the numpy array).  Rows holding a non-finite value (orjson
-writes those as null) are formatted with "%.17g" as before ("nan", "inf").
+double (Ryu), about 20 ns a value (15 ns reading them straight from the numpy
+array).  Rows holding a non-finite value (orjson writes those as null) are
+formatted with "%.17g" as before ("nan", "inf").
 Either way ``float(text) == value`` for every value: np.loadtxt reads the exact
 doubles back.
 """

@@ -417,9 +417,9 @@ def test_euler_integrator_is_one_forward_euler_step():
 
 @pytest.mark.parametrize("grav", [0.0, 9.81])
 def test_rate_written_out_equals_the_solve_of_the_terms_bit_for_bit(grav):
-    """_rate (the DP5 stages' derivative, _terms_at written out) and _solve of _terms_at give the
-    same accelerations to the last bit, and each counts one evaluation, over random states, torques
-    and sliding modes (with viscous and Coulomb friction)."""
+    """_rate (the DP5 stages' derivative, _terms_at written out) and accel (_solve's sliding branch
+    written out) give _solve's accelerations to the last bit, and _rate counts one evaluation, over
+    random states, torques and sliding modes (with viscous and Coulomb friction)."""
     import random
 
     k = dynamics.coefficients(10.0, 5.0, 1.0, 0.5, 1.0, 0.5, 0.3, grav)
@@ -438,3 +438,6 @@ def test_rate_written_out_equals_the_solve_of_the_terms_bit_for_bit(grav):
             want = b._solve((q1, q2, v1, v2), u1, u2, m1, m2)[:2]
             assert got == want and all(math.copysign(1, x) == math.copysign(1, y) for x, y in zip(got, want))
             assert a.n_eval - n_a == 1 and b.n_eval - n_b == 1
+            y = (q1, q2, v1, v2)                           # accel (sliding branch written out) too,
+            assert a.accel(y, u1, u2) == b._solve(y, u1, u2, m1, m2)[:2]   # first from fresh terms,
+            assert a.accel(y, -u2, u1) == b._solve(y, -u2, u1, m1, m2)[:2]  # then from the cached ones

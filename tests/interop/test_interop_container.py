@@ -241,9 +241,9 @@ def test_a_disturbed_scenario_holds_the_disturbance_fmu_and_equals_our_run(fmu_d
     assert np.all(res["d1"][t < 9.99] == 0.0) and np.all(res["d1"][t > 10.01] == 10.0)
     assert np.all(res["d2"][t > 10.01] == 5.0)
     # and it moves the arm: the same scenario with kind = none differs after t_start only
-    calm = container.export(scenario.load("robust-step-disturbance", ["controller.computation_delay=true",
-                                                                      "experiment.stop_time=12.0", "disturbance.kind=0"]),
-                            tmp_path / "calm.fmu", default_paths(fmu_dir))
+    calm_sc = scenario.load("robust-step-disturbance", ["controller.computation_delay=true",
+                                                        "experiment.stop_time=12.0", "disturbance.kind=0"])
+    calm = container.export(calm_sc, tmp_path / "calm.fmu", default_paths(fmu_dir))
     res0 = _simulate(calm, sc)
     gap = np.abs(res["q1"] - res0["q1"])
     assert gap[t < 10.0].max() <= TOL and gap[t > 11.0].max() > 1e-6

@@ -87,6 +87,12 @@ def test_sweep_item_runs_the_big_map_with_one_and_two_workers(result):
         assert r["cells"] == big["cells"] > 0 and _number(r["wall_s"])
     assert d["big_map_speedup_2_workers"] == pytest.approx(big["runs"]["1 worker"]["wall_s"]
                                                            / big["runs"]["2 workers"]["wall_s"])
+    # the same map with --no-adaptive-stop, 2 workers: its own row, every cell at the scenario's stop time
+    fixed = big["fixed_stop"]
+    assert fixed["command"] == big["command"] + " --no-adaptive-stop"
+    assert fixed["cells"] == big["cells"] and _number(fixed["wall_s"]) and _number(fixed["cpu_s"])
+    assert d["big_map_no_adaptive_stop_wall_s"] == fixed["wall_s"]
+    assert any(r[0] == "2 workers, --no-adaptive-stop" for t in _item(result, "sweep")["tables"] for r in t["rows"])
 
 
 def test_solve_ivp_accuracy(result):

@@ -69,6 +69,10 @@ class DsmcController(Fmi2Slave):
         self._live = False          # feedthrough at a sample instant: the outputs follow the inputs
         self._delay = False         # computation_delay (fixed at initialisation)
         self._tol = 0.0             # _TIME_TOL * Ts (set at initialisation)
+        self._frac = False          # 0 < d < 1: a fractional delay (fixed at initialisation)
+        self._sensor_commit: Any = None     # the sensor's commit; None for an ideal sensor (no memory read)
+        self._ideal = False         # an ideal sensor: the measurement is the inputs (set at initialisation)
+        self._unlimited = False     # no torque limits: runtime.limit returns the sample (set at initialisation)
         shell.register(self, variables.TABLE, "controller", self.state, self._output)
         shell.index_variables(self, _OUTPUTS)
 
@@ -93,7 +97,13 @@ class DsmcController(Fmi2Slave):
         self._sets_on_arrival = self.state.input_sets
         self.state.initialized = True
         self._delay = self.d > 0.0
+        self._frac = 0.0 < self.d < 1.0
         self._tol = _TIME_TOL * self.law.Ts
+        # an ideal sensor returns its arguments and never reads what commit keeps: not called then
+        self._sensor_commit = None if self.sensor.ideal else self.sensor.commit
+        self._ideal = self.sensor.ideal
+        fx = self.sensor.fx
+        self._unlimited = fx.tau_max1 == 0.0 and fx.tau_max2 == 0.0    # as runtime.limit tests it
         self._arrived()
 
     # -- outputs -----------------------------------------------------------
@@ -111,8 +121,11 @@ class DsmcController(Fmi2Slave):
         """The sample that the law gives now from the current inputs (not committed)."""
         k, sets = self.k, self.state.input_sets
         if self._cache_k != k or self._cache_sets != sets:
-            measured = self.sensor.measure(k, *self.state.u)
-            self._cache = runtime.limit(self.law.compute(k, *measured), self.sensor.fx)
+            u = self.state.u
+            # an ideal sensor's measure() returns its arguments: the inputs (q1, q2, qd1, qd2) as they are
+            measured = (*u,) if self._ideal else self.sensor.measure(k, *u)
+            sample = self.law.compute(k, *measured)
+            self._cache = sample if self._unlimited else runtime.limit(sample, self.sensor.fx)
             self._measured = measured
             self._cache_k, self._cache_sets = k, sets
         return self._cache
@@ -163,13 +176,14 @@ class DsmcController(Fmi2Slave):
             k = self.k
             k_next = k + 1 if at_instant else k
             t_end = current_time + step_size
-            if t_end > k_next * Ts + tol:
+            t_next = k_next * Ts        # the next sample instant
+            if t_end > t_next + tol:
                 self.log(f"controller: the step from t = {current_time!r} s of {step_size!r} s crosses the "
-                         f"sample instant {k_next * Ts!r} s without landing on it (Ts = {Ts!r} s): every "
+                         f"sample instant {t_next!r} s without landing on it (Ts = {Ts!r} s): every "
                          f"sample instant k Ts must be a communication point", Fmi2Status.error)
                 return False
-            d = self.d
-            if 0.0 < d < 1.0:
+            if self._frac:              # 0 < d < 1
+                d = self.d
                 t_switch = (k + d) * Ts if at_instant else (self.t_switch if self.pending is not None else None)
                 if t_switch is not None and t_end > t_switch + tol:
                     self.log(f"controller: the step from t = {current_time!r} s of {step_size!r} s crosses "
@@ -184,20 +198,24 @@ class DsmcController(Fmi2Slave):
                 else:
                     sample = self._current()
                 self.law.commit(sample)
-                self.sensor.commit(self._measured)
+                if self._sensor_commit is not None:
+                    self._sensor_commit(self._measured)
                 if self._delay:
                     self.pending = sample
-                    self.t_switch = (k + d) * Ts
+                    self.t_switch = (k + self.d) * Ts
                 else:
                     self.held = sample
-                self.k = k = k_next
+                self.k = k_next
             self.t = t_end
             self._sets_on_arrival = state.input_sets
-            # _arrived(), written out: a sample instant now? feedthrough there?
-            self._at = at_instant = abs(t_end - k * Ts) <= tol
-            self._live = at_instant and not self._delay
-            if self.pending is not None and abs(t_end - self.t_switch) <= tol:
-                self.held, self.pending = self.pending, None
+            # _arrived(), written out: a sample instant now (k_next Ts is k Ts of the new k)? feedthrough there?
+            if self._delay:
+                self._at = abs(t_end - t_next) <= tol
+                self._live = False
+                if self.pending is not None and abs(t_end - self.t_switch) <= tol:
+                    self.held, self.pending = self.pending, None
+            else:                       # no delay: never a pending sample
+                self._at = self._live = abs(t_end - t_next) <= tol
             return True
         except BaseException as exc:    # KeyboardInterrupt too: pythonfmu over-releases for any
             shell.refuse_exception(self.state, "do_step", exc)

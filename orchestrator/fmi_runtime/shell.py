@@ -173,7 +173,7 @@ def index_variables(slave: Any, outputs: Sequence[str] = ()) -> None:
         cache = (key, _vr_tables(slave, outputs))
         type.__setattr__(type(slave), "_vr_tables", cache)
     slave._out_vr, slave._in_vr, slave._out_vrs, slave._in_spans = cache[1]
-    slave._last_set = (None, 0, 0)
+    slave._last_set = (None, 0, slave.state.u, 0, 0, slave.state)
     if not hasattr(slave, "_out"):
         slave._out = None
 
@@ -257,18 +257,22 @@ def get_real(slave: Any, vrs: Sequence[int]) -> Any:
 get_real.guarded = True      # type: ignore[attr-defined]
 
 
+_isfinite = math.isfinite
+
+
 def set_real(slave: Any, vrs: Sequence[int], values: Sequence[float]) -> Any:
     """fmi2SetReal: set the Real variables at ``vrs`` (inputs are checked to be finite)."""
     try:
-        state = slave.state
-        last = slave._last_set             # (vrs, start, stop) of the last request of a run of inputs
-        if vrs == last[0] and len(values) == len(vrs) and math.isfinite(sum(values)):  # a finite sum:
-            state.u[last[1]:last[2]] = values                                           # all finite
-            state.input_sets += 1
+        # the last request of a run of inputs: (vrs, len(vrs), state.u, first slot, last slot + 1, state)
+        last = slave._last_set
+        if vrs == last[0] and len(values) == last[1] and _isfinite(sum(values)):  # a finite sum: all finite
+            last[2][last[3]:last[4]] = values
+            last[5].input_sets += 1
             return
+        state = slave.state
         span = slave._in_spans.get(tuple(vrs))
         if span is not None and len(values) == len(vrs) and math.isfinite(sum(values)):
-            slave._last_set = (list(vrs), span[0], span[1])
+            slave._last_set = (list(vrs), len(vrs), state.u, span[0], span[1], state)
             state.u[span[0]:span[1]] = values
             state.input_sets += 1
             return

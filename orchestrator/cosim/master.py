@@ -39,6 +39,7 @@ import os
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
+from types import FunctionType
 from typing import Any, Callable, Dict, List, Optional, Tuple, cast
 
 from scara_cosim.controller import variables as controller_vars
@@ -372,6 +373,9 @@ class Master:
             d = controller_vars.delay_fraction(sc.controller)
             frac = 0.0 < d < 1.0
             every = max(1, n_samples // 200)
+            one = m == 1 and dist is None and not frac     # one plant step per sample (the loop below, j = 0)
+            # a sink object's own __call__, bound: calling the object itself goes through its type's slot
+            push = sink.__call__ if isinstance(vars(type(sink)).get("__call__"), FunctionType) else sink
             interrupted = _SIGINT
             GET, SET, STEP = "fmi2GetReal", "fmi2SetReal", "fmi2DoStep"
             for i in range(len(DIST_OUT)):
@@ -402,7 +406,19 @@ class Master:
                         _failed(GET, st)
                 if (st := set_p(cp, vpi, 2, u_p)) > 1:
                     _failed(SET, st)
-                if frac:            # the torque of sample k starts to act at t_k + d Ts
+                if one:             # h = Ts / 1 = Ts exactly: the times and steps of the loop below
+                    if interrupted[0]:
+                        raise KeyboardInterrupt
+                    if not push(t, y, u):
+                        return self._ended(False, "stopped", t, "")
+                    dt = (k + 1) * Ts - t
+                    if (st := step_p(cp, t, dt, 1)) > 1:
+                        _failed(STEP, st)
+                    if (st := get_p(cp, vpo, npo, y)) > 1:
+                        _failed(GET, st)
+                    if (st := step_c(cc, t, dt, 1)) > 1:
+                        _failed(STEP, st)
+                elif frac:          # the torque of sample k starts to act at t_k + d Ts
                     t_stop = fractional.sample(k, Ts, m, d, sink, io, interrupted)
                     if t_stop is not None:
                         return self._ended(False, "stopped", t_stop, "")
@@ -412,7 +428,7 @@ class Master:
                         tj = n * h
                         if interrupted[0]:
                             raise KeyboardInterrupt
-                        if not sink(tj, y, u):
+                        if not push(tj, y, u):
                             return self._ended(False, "stopped", tj, "")
                         if (st := step_p(cp, tj, (n + 1) * h - tj, 1)) > 1:
                             _failed(STEP, st)
@@ -439,7 +455,7 @@ class Master:
                     _failed(SET, st)
                 if (st := get_c(cc, vco, nco, u)) > 1:
                     _failed(GET, st)
-            if not sink(stop, y, u):
+            if not push(stop, y, u):
                 return self._ended(False, "stopped", stop, "")
             if progress is not None:
                 progress(stop)

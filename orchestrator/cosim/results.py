@@ -94,7 +94,7 @@ class ResultSink:
         self.stop_time = stop_time
         self.chunk = chunk
         self._rows = array("d")         # rows of this chunk, flat: time, plant outputs, controller outputs
-        self._bytes = None              # (y, u, appenders): the master's arrays, as bytes
+        self._bytes = None              # (y, u, views, view): the master's arrays, as bytes (see _bind)
         self.i = 0
         self.rows = 0
         self.stats = classify.TailStats(t_tail=(1 - classify.TAIL) * stop_time,
@@ -121,7 +121,9 @@ class ResultSink:
             b = self._bytes = self._bind(y, u)
         rows = self._rows
         rows.append(t)
-        if b[2] is not None:
+        if b[3] is not None:            # y and u side by side (the master's): one view of both
+            rows.frombytes(b[3])
+        elif b[2] is not None:
             for view in b[2]:
                 rows.frombytes(view)
         else:
@@ -139,19 +141,21 @@ class ResultSink:
 
     @staticmethod
     def _bind(y, u):
-        """(y, u, views): the bytes of y and u to append (one view when the two arrays are side
-        by side in memory, as the master's are), or None: appended value by value."""
+        """(y, u, views, view): the bytes of y and u to append (``view``: one view of both when the two
+        arrays are side by side in memory, as the master's are, else None), or views None: appended
+        value by value."""
         if len(y) != len(PLANT_OUT) or len(u) != len(CTRL_OUT) + len(DIST_OUT):
             raise ValueError(f"sink: {len(y)} plant and {len(u)} controller and disturbance values, expected "
                              f"{len(PLANT_OUT)} and {len(CTRL_OUT) + len(DIST_OUT)}")
         if not (isinstance(y, ctypes.Array) and isinstance(u, ctypes.Array)
                 and y._type_ is ctypes.c_double and u._type_ is ctypes.c_double):
-            return (y, u, None)
+            return (y, u, None, None)
         by, bu = memoryview(y).cast("B"), memoryview(u).cast("B")
         if ctypes.addressof(y) + len(by) == ctypes.addressof(u):
             both = (ctypes.c_char * (len(by) + len(bu))).from_address(ctypes.addressof(y))
-            return (y, u, (memoryview(both).cast("B"),))
-        return (y, u, (by, bu))
+            view = memoryview(both).cast("B")
+            return (y, u, (view,), view)
+        return (y, u, (by, bu), None)
 
     def _flush(self) -> None:
         if self.i == 0:

@@ -11,7 +11,7 @@ import threading
 import zipfile
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Dict, Iterable, Iterator, Optional
+from typing import Any, Callable, Dict, Iterable, Iterator, List, Optional, Sequence, Tuple
 
 _UMASK = os.umask(0)
 os.umask(_UMASK)
@@ -48,27 +48,41 @@ def write_text(path: Path, text: str, after: "Optional[Background]" = None) -> N
 
 
 class Background:
-    """The slow end of writing a file whole, run in a thread: fsync (which releases the GIL, so
-    the co-simulation goes on meanwhile), then the atomic rename.  ``wait()`` joins it and
-    raises what it raised; on a failure the temporary file is removed."""
+    """The slow end of writing files whole, run in one thread: ``before()`` (if given), then for each
+    file in order its fsync (which releases the GIL, so the co-simulation goes on meanwhile) and its
+    atomic rename.  ``wait()`` joins it and raises what it raised; on a failure the temporary files
+    not yet renamed are removed."""
 
-    def __init__(self, fh, tmp: Path, path: Path) -> None:
-        self._fh, self._tmp, self.path = fh, Path(tmp), Path(path)
+    def __init__(self, fh, tmp: Path, path: Path, more: Sequence[Tuple[Any, Path, Path]] = (),
+                 before: Optional[Callable[[], None]] = None) -> None:
+        self._files = [(fh, Path(tmp), Path(path))] + [(f, Path(t), Path(p)) for f, t, p in more]
+        self.path = Path(path)
+        self._before = before
         self._error: Optional[BaseException] = None
         self._thread = threading.Thread(target=self._finish, name=f"sync {self.path.name}", daemon=True)
         self._thread.start()
 
     def _finish(self) -> None:
+        done = 0
         try:
-            try:
-                self._fh.flush()
-                os.fsync(self._fh.fileno())
-            finally:
-                self._fh.close()
-            os.replace(self._tmp, self.path)
+            if self._before is not None:
+                self._before()
+            for fh, tmp, path in self._files:
+                try:
+                    fh.flush()
+                    os.fsync(fh.fileno())
+                finally:
+                    fh.close()
+                os.replace(tmp, path)
+                done += 1
         except BaseException as exc:       # reported by wait()
             self._error = exc
-            self._tmp.unlink(missing_ok=True)
+            for fh, tmp, _ in self._files[done:]:
+                try:
+                    fh.close()
+                except BaseException:
+                    pass
+                tmp.unlink(missing_ok=True)
 
     def wait(self, quiet: bool = False) -> None:
         """Join the thread; raise what it raised (unless ``quiet``)."""
@@ -77,10 +91,8 @@ class Background:
             raise self._error
 
 
-def write_text_background(path: Path, text: str) -> Background:
-    """``write_text`` with its fsync and rename in a thread: the file is whole at ``path`` once
-    ``wait()`` returns."""
-    path = Path(path)
+def _open_temp(path: Path, text: str) -> Tuple[Any, Path]:
+    """(an open text file holding ``text``, its temporary path beside ``path``)."""
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".part", dir=path.parent)
     try:
         os.fchmod(fd, 0o666 & ~_UMASK)
@@ -95,7 +107,31 @@ def write_text_background(path: Path, text: str) -> Background:
         fh.close()
         Path(tmp).unlink(missing_ok=True)
         raise
-    return Background(fh, Path(tmp), path)
+    return fh, Path(tmp)
+
+
+def write_text_background(path: Path, text: str) -> Background:
+    """``write_text`` with its fsync and rename in a thread: the file is whole at ``path`` once
+    ``wait()`` returns."""
+    return write_texts_background([(Path(path), text)])
+
+
+def write_texts_background(files: Sequence[Tuple[Path, str]],
+                           before: Optional[Callable[[], None]] = None) -> Background:
+    """``write_text`` of each (path, text) with the fsyncs and renames in one thread, after
+    ``before()`` (run in that thread, e.g. removing an older run's files): every file is whole at
+    its path once ``wait()`` returns."""
+    opened: List[Tuple[Any, Path, Path]] = []
+    try:
+        for path, text in files:
+            fh, tmp = _open_temp(Path(path), text)
+            opened.append((fh, tmp, Path(path)))
+    except BaseException:
+        for fh, tmp, _ in opened:
+            fh.close()
+            tmp.unlink(missing_ok=True)
+        raise
+    return Background(*opened[0], more=opened[1:], before=before)
 
 
 def write_zip(path: Path, entries: Dict[str, bytes], stored: Iterable[str] = ()) -> None:

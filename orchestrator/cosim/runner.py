@@ -72,14 +72,21 @@ def simulate(sc: Scenario, folder: Optional[Path], master: Engine,
 
 def _simulate(sc: Scenario, folder: Optional[Path], master: Engine, progress_bar: bool,
               store: Optional[ColumnStore]) -> Dict[str, Any]:
-    started: List[atomic.Background] = []   # scenario.toml, units.json: fsynced in threads during the run
+    started: List[atomic.Background] = []   # scenario.toml, units.json: fsynced in a thread during the run
     if folder is not None:
         folder = prepare_folder(folder)
-        started = [atomic.write_text_background(folder / results.SCENARIO, sc.to_toml()),
-                   atomic.write_text_background(folder / results.UNITS, results.json_text(results.units()))]
-        # an older run's files, figures included, must not stand beside this run's
-        for stale in (results.SUMMARY, results.RESULT, results.PARTIAL) + results.FIGURES:
-            (folder / stale).unlink(missing_ok=True)
+        where = folder
+
+        def remove_stale() -> None:
+            """An older run's files, figures included, must not stand beside this run's: removed (in
+            the thread, first: deleting an older result.csv takes the file system about 1 ms) before
+            scenario.toml and units.json are renamed into place, and before any result of this run
+            (the job is waited for before the result's own files are put in place)."""
+            for stale in (results.SUMMARY, results.RESULT, results.PARTIAL) + results.FIGURES:
+                (where / stale).unlink(missing_ok=True)
+        started = [atomic.write_texts_background(
+            [(folder / results.SCENARIO, sc.to_toml()), (folder / results.UNITS, results.json_text(results.units()))],
+            before=remove_stale)]
     try:
         return _run(sc, folder, master, progress_bar, started, store)
     except BaseException:
@@ -100,10 +107,10 @@ def _run(sc: Scenario, folder: Optional[Path], master: Engine, progress_bar: boo
     except KeyboardInterrupt:
         wall = time.perf_counter() - t0
         try:
+            for job in started:         # the older run's files are gone before this run's are in place
+                job.wait()
             sink.finish(complete=False)
             summary = _summary(sc, master, sink, None, wall, interrupted=True)
-            for job in started:
-                job.wait()
             if folder is not None:
                 results.write_json(folder / results.SUMMARY, summary)
         except Exception:
@@ -119,6 +126,8 @@ def _run(sc: Scenario, folder: Optional[Path], master: Engine, progress_bar: boo
     try:
         wall = time.perf_counter() - t0
         ended_ok = info.completed or (info.stop_reason == "stopped" and sink.t_diverged is not None)
+        for job in started:             # the older run's files are gone before this run's are in place
+            job.wait()
         # result.csv's fsync and rename go on in a thread while summary.json is written and fsynced;
         # summary.json is renamed into place only after result.csv
         csv_job = sink.finish_background(complete=ended_ok)
@@ -127,8 +136,6 @@ def _run(sc: Scenario, folder: Optional[Path], master: Engine, progress_bar: boo
         if not info.completed:
             sink.tail_of_early_stop()
         summary = _summary(sc, master, sink, info, wall)
-        for job in started:
-            job.wait()
         if folder is not None:
             results.write_json(folder / results.SUMMARY, summary, after=csv_job)
     except BaseException:

@@ -4,8 +4,9 @@ Standard library only (bundled into the controller FMU).
 """
 from __future__ import annotations
 
+import functools
 import math
-from typing import NamedTuple, Tuple
+from typing import Callable, NamedTuple, Tuple
 
 
 class Sample(NamedTuple):
@@ -21,6 +22,12 @@ class Sample(NamedTuple):
     e2: float
     q1_d: float
     q2_d: float
+
+
+# ``new_sample((tau1, tau2, s1, s2, e1, e2, q1_d, q2_d))`` is ``Sample(tau1, ..., q2_d)`` without the
+# Python-level ``__new__`` that NamedTuple generates (one C call: about 0.15 us less per sample); the
+# caller passes the eight values in field order
+new_sample: Callable[[Tuple[float, ...]], Sample] = functools.partial(tuple.__new__, Sample)
 
 
 class Reference(NamedTuple):

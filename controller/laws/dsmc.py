@@ -78,7 +78,7 @@ class Dsmc:
         x = s2 / phi
         a2 = (w2n - w2 - lam * de2) / Ts - q * (-1.0 if x < -1.0 else (1.0 if x > 1.0 else x))
         tau1, tau2 = dynamics.inverse(self.nominal, q1, q2, qd1, qd2, a1, a2)
-        return signals.Sample(tau1, tau2, s1, s2, e1, e2, r1, r2)
+        return signals.new_sample((tau1, tau2, s1, s2, e1, e2, r1, r2))
 
     def _reach(self, s: float) -> float:
         """Q(k) [1/s^2 . s = rad/s^2 per unit sat] for the sliding variable s [rad/s]."""

@@ -54,7 +54,7 @@ class Implicit:
         a1 = self._accel(s1, ev1, r1n - r1, w1n - w1, w1)
         a2 = self._accel(s2, ev2, r2n - r2, w2n - w2, w2)
         tau1, tau2 = dynamics.inverse(self.nominal, q1, q2, qd1, qd2, a1, a2)
-        return signals.Sample(tau1, tau2, s1, s2, e1, e2, r1, r2)
+        return signals.new_sample((tau1, tau2, s1, s2, e1, e2, r1, r2))
 
     def commit(self, sample: signals.Sample) -> None:
         """Nothing to remember: the implicit law has no memory."""

@@ -18,11 +18,14 @@ Thresholds (also written into every summary.json):
 * chattering, too: a slow oscillation of the loop's own (a limit cycle), which the rates above
   miss.  A stable loop driven by the reference q_d = o - A cos(omega t) settles on a response of
   the reference's period T_ref = 2 pi / omega, however nonlinear the law; so over the tail
-  s1 or s2 differs from itself one reference period earlier (the samples, linearly interpolated
-  at t - T_ref: exact to (omega Ts)^2 / 8 of the amplitude for the fundamental) by at least
-  PERIOD_MISMATCH of its amplitude, with at least MIN_SIGN_CHANGES sign changes, at a
-  non-decaying amplitude (DECAY_RATIO as above) of at least phi (outside the boundary layer).
-  Needs omega != 0 and a tail of at least 1.5 T_ref (the comparison then covers >= T_ref / 2).
+  s1 or s2 differs from itself k reference periods earlier by at least PERIOD_MISMATCH of its
+  amplitude, beyond what the linear interpolation of the samples at t - k T_ref can explain
+  (k: of those the tail holds, the one whose k T_ref is nearest a whole number of samples; the
+  interpolation's error bound, from s's second differences, is subtracted: a response of the
+  reference's period with harmonics that a few samples per period resolve poorly is not a
+  mismatch), with at least MIN_SIGN_CHANGES sign changes, at a non-decaying amplitude
+  (DECAY_RATIO as above) of at least phi (outside the boundary layer).  Needs omega != 0 and a
+  tail of at least 1.5 T_ref from its first sample (the comparison then covers >= T_ref / 2).
   An oscillation whose period divides T_ref (nearly) looks like a response to the reference: not seen.
 * converged: everything else (s settles inside the layer, the error decays, or s follows the
   reference with its period).
@@ -113,23 +116,38 @@ class TailStats:
                 self._samples[name].append((tv[new], v[new]))
             self._last_value[name] = float(v[-1])
 
-    def reference_mismatch(self, period: float) -> Optional[float]:
-        """max over s1, s2 of max |s(t) - s(t - period)| / max |s| over the tail's samples at t with
-        t - period in the tail (s at t - period linearly interpolated between samples; a joint
-        constant there counts 0); None when that covers less than period / 2 of the tail."""
-        start = self.t_tail + period
-        if self.t_last - start < 0.5 * period:
-            return None
-        worst = 0.0
+    def reference_mismatch(self, period: float, ts: Optional[float] = None) -> Optional[float]:
+        """max over s1, s2 of (max |s(t) - s(t - L)| - e_L) / max |s| over the tail's samples at t with
+        t - L at or after the tail's first sample, for the lag L = k period (k = 1 when ``ts`` [s] is
+        None; else the k, among those that leave >= period / 2 to compare, whose L is nearest a whole
+        number of samples).  s at t - L is linearly interpolated between samples; e_L = delta (1 -
+        delta) / 2 max |second difference of s| bounds that interpolation's error (delta: L's
+        fractional part in samples), so a response of the reference's period, harmonics included,
+        is not taken for a mismatch.  A joint constant there counts 0; None when no L leaves
+        period / 2 to compare."""
+        worst: Optional[float] = None
         for parts in self._samples.values():
             if not parts:
                 continue
             t = np.concatenate([p[0] for p in parts])
             v = np.concatenate([p[1] for p in parts])
-            w = t >= start
+            t0 = max(self.t_tail, float(t[0]))
+            ks = range(1, int((self.t_last - t0 - 0.5 * period) // period) + 1)
+            if not ks:
+                continue
+            if ts is None:
+                k, delta = 1, 0.5
+            else:
+                k = min(ks, key=lambda j: abs(j * period / ts - round(j * period / ts)))
+                delta = abs(k * period / ts - round(k * period / ts))
+            lag = k * period
+            w = t >= t0 + lag
             amp = float(np.max(np.abs(v[w]))) if w.any() else 0.0
+            worst = 0.0 if worst is None else worst
             if amp > 0.0:
-                worst = max(worst, float(np.max(np.abs(v[w] - np.interp(t[w] - period, t, v)))) / amp)
+                bound = delta * (1.0 - delta) / 2.0 * float(np.max(np.abs(np.diff(v, 2)))) if v.size > 2 else 0.0
+                gap = float(np.max(np.abs(v[w] - np.interp(t[w] - lag, t, v))))
+                worst = max(worst, max(gap - bound, 0.0) / amp)
         return worst
 
 
@@ -149,7 +167,7 @@ def classify(stats: TailStats, phi: float, Ts: float, bound_passed: bool, omega_
             and a2 >= DECAY_RATIO * a1 and a2 >= FLOOR_PHI * phi):
         return "chattering"
     if omega_ref != 0.0 and changes >= MIN_SIGN_CHANGES and a2 >= DECAY_RATIO * a1 and a2 >= phi:
-        mismatch = stats.reference_mismatch(2.0 * math.pi / abs(omega_ref))
+        mismatch = stats.reference_mismatch(2.0 * math.pi / abs(omega_ref), Ts)
         if mismatch is not None and mismatch >= PERIOD_MISMATCH:
             return "chattering"          # a slow oscillation of the loop's own (module docstring)
     return "converged"

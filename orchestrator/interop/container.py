@@ -118,7 +118,8 @@ def configuration(sc: Scenario, fmu_paths: Dict[str, Path]):
     h = sc.Ts / ssp.fixed_substeps(sc)     # Ts / plant_substeps; finer for a fractional delay (t_k + d Ts)
     n_samples = int(round(sc.experiment["stop_time"] / sc.Ts))
     token = hashlib.sha256(repr((sorted((c, mds[c].guid) for c in mds), sorted(sc.plant.items()),
-                                 sorted(sc.controller.items()), h)).encode()).hexdigest()[:32]
+                                 sorted(sc.controller.items()), sorted((sc.disturbance or {}).items()),
+                                 h)).encode()).hexdigest()[:32]
     md = ModelDescription(
         fmiVersion="3.0", modelName=MODEL_NAME, instantiationToken="{" + str(uuid.UUID(token)) + "}",
         description=f"Two-link SCARA arm (ScaraPlant) under discrete-time sliding mode control "

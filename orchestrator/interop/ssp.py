@@ -158,12 +158,15 @@ def fixed_substeps(sc: Scenario) -> int:
     d = controller_vars.delay_fraction(sc.controller)
     if not 0.0 < d < 1.0:
         return m
-    for M in range(m, MAX_FIXED_SUBSTEPS + 1, m):
-        if abs(d * M - round(d * M)) <= _GRID_TOL * M:
+    for M in range(m, max(m, MAX_FIXED_SUBSTEPS) + 1, m):
+        # t_k + d Ts must be a grid point strictly inside the sample (a d within the tolerance of 0 or
+        # 1 would put it on t_k or t_(k+1), where the controller refuses the step that crosses it)
+        if abs(d * M - round(d * M)) <= _GRID_TOL * M and 1 <= round(d * M) <= M - 1:
             return M
     raise UserError(f"controller.delay_fraction = {d!r} (controller.Ts = {sc.Ts!r} s, experiment.plant_substeps "
                     f"= {m}): a fixed-step system (libcosim, an SSP package) steps every FMU Ts / M and needs "
-                    f"d M whole, with M a multiple of {m} up to {MAX_FIXED_SUBSTEPS}, and there is none; allowed: "
+                    f"d M whole and 0 < d M < M, with M a multiple of {m} up to {max(m, MAX_FIXED_SUBSTEPS)}, "
+                    f"and there is none; allowed: "
                     f"d = i / M for such an M (e.g. 0.5, 0.25, 0.37), or run it with our master (engine fmpy)")
 
 

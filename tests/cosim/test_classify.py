@@ -128,8 +128,15 @@ def test_a_slow_limit_cycle_not_at_the_reference_period_is_chattering():
     st = _stats(s, stop=SLOW_STOP, ts=SLOW_TS)
     # fewer sign changes than REF_FACTOR times the reference's: the fast-switching rules miss it
     assert classify.MIN_SIGN_CHANGES <= st.sign_changes["s1"] < classify.REF_FACTOR * OMEGA / math.pi * 0.2 * SLOW_STOP
-    # one reference period is 2.86 of its periods: s(t) - s(t - T_ref) reaches 2 sin(0.14 pi) = 0.87 of it
-    assert st.reference_mismatch(2 * math.pi / OMEGA) == pytest.approx(2 * math.sin(math.pi * 0.144), abs=0.03)
+    # one reference period is 2.86 of its periods: s(t) - s(t - T_ref) reaches 2 sin(0.14 pi) = 0.87 of
+    # it, less the interpolation's error bound at half a sample, 1/8 of the second difference 2 (1 - cos(2 pi
+    # 0.2 / 2.2)) = 0.32 of it
+    d2 = 2 * (1 - math.cos(2 * math.pi * SLOW_TS / 2.2))
+    assert st.reference_mismatch(2 * math.pi / OMEGA) == pytest.approx(2 * math.sin(math.pi * 0.144) - d2 / 8,
+                                                                       abs=0.03)
+    # with Ts the lag is 2 T_ref (62.83 samples: 0.17 of a sample from whole): 5.71 of its periods
+    assert st.reference_mismatch(2 * math.pi / OMEGA, SLOW_TS) == pytest.approx(
+        2 * abs(math.sin(math.pi * 4 * math.pi / 2.2)) - 0.168 * 0.832 / 2 * d2, abs=0.03)
     assert _slow(s) == "chattering"
 
 
@@ -160,3 +167,30 @@ def test_the_slow_rule_needs_a_tail_of_one_and_a_half_reference_periods():
     st = _stats(6.7 * PHI * np.sin(2 * np.pi * t / 2.2), stop=20.0, ts=SLOW_TS)
     assert st.reference_mismatch(2 * math.pi / OMEGA) is None
     assert classify.classify(st, PHI, SLOW_TS, False, OMEGA) == "converged"
+
+
+@pytest.mark.parametrize("omega,ts", [(3.0, 0.2), (3.0, 0.3), (2 * math.pi, 0.15)])
+def test_a_periodic_response_rich_in_harmonics_with_few_samples_a_period_is_not_chattering(omega, ts):
+    """Review finding: thesis-fig25 at ref_omega = 3 (10.5 samples a reference period) has a response of
+    the reference's period with strong 2nd and 3rd harmonics; linear interpolation at t - T_ref missed
+    them by 0.4 of the amplitude and called it chattering.  The lag nearest whole samples and the
+    interpolation's error bound leave it converged."""
+    t = _slow_t(ts=ts)
+    s = 5 * PHI * (0.4 * np.sin(omega * t + 0.3) + np.sin(2 * omega * t + 1.0) + 0.8 * np.sin(3 * omega * t))
+    st = _stats(s, stop=SLOW_STOP, ts=ts)
+    assert st.reference_mismatch(2 * math.pi / omega, ts) < 0.5 * classify.PERIOD_MISMATCH
+    assert _slow(s, ts=ts, omega=omega) == "converged"
+    # the same response plus a slow cycle of its own at 1.7 s, as large: still seen
+    cycle = s + 5 * PHI * np.sin(2 * np.pi * t / 1.7)
+    assert _slow(cycle, ts=ts, omega=omega) == "chattering"
+
+
+@pytest.mark.parametrize("stop,ts,omega", [(100.6, 0.2, 3.0), (100.0, 0.15, 2 * math.pi), (100.1, 0.3, 1.0)])
+def test_a_tail_that_starts_between_samples_compares_only_samples_of_the_tail(stop, ts, omega):
+    """Review finding: with 0.8 stop off the sample grid, t - T_ref was clamped to the tail's first
+    sample and a pure sinusoid at the reference's period looked like a mismatch."""
+    t = _slow_t(stop=stop, ts=ts)
+    s = 5 * PHI * np.sin(omega * t + 0.3)
+    st = _stats(s, stop=stop, ts=ts)
+    assert st.reference_mismatch(2 * math.pi / omega, ts) < 0.5 * classify.PERIOD_MISMATCH
+    assert _slow(s, stop=stop, ts=ts, omega=omega) == "converged"

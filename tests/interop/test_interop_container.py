@@ -247,3 +247,6 @@ def test_a_disturbed_scenario_holds_the_disturbance_fmu_and_equals_our_run(fmu_d
     res0 = _simulate(calm, sc)
     gap = np.abs(res["q1"] - res0["q1"])
     assert gap[t < 10.0].max() <= TOL and gap[t > 11.0].max() > 1e-6
+    # review finding: the instantiation token now depends on the disturbance's values too
+    tokens = [fmpy.read_model_description(str(p)).instantiationToken for p in (path, calm)]
+    assert tokens[0] != tokens[1]

@@ -62,6 +62,20 @@ def test_fixed_substeps_is_the_smallest_multiple_of_m_with_d_m_whole(d, m, M):
     assert (run is sc) == (M == m)
 
 
+@pytest.mark.parametrize("d", [5e-10, 1 - 5e-10])
+def test_a_delay_within_the_tolerance_of_0_or_1_is_refused_not_run_into_a_failing_step(d):
+    """Review finding: d = 5e-10 passed with M = 1 (d M rounds to 0), and libcosim then failed at the
+    first step (the controller refuses a step crossing t_k + d Ts); now no grid holds it: one line."""
+    with pytest.raises(UserError, match=r"0 < d M < M"):
+        ssp.fixed_substeps(load([f"controller.delay_fraction={d!r}"]))
+
+
+def test_plant_substeps_above_the_cap_still_hold_a_delay_they_resolve():
+    """Review finding: with plant_substeps > MAX_FIXED_SUBSTEPS no M was tried at all."""
+    m = 2 * ssp.MAX_FIXED_SUBSTEPS
+    assert ssp.fixed_substeps(load(["controller.delay_fraction=0.5", f"experiment.plant_substeps={m}"])) == m
+
+
 def test_a_delay_no_grid_holds_is_refused_in_one_line():
     sc = load(["controller.delay_fraction=0.1234567"])
     with pytest.raises(UserError) as exc:

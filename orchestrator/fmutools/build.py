@@ -274,12 +274,20 @@ def complete_model_description(xml: bytes, model: str, entries: Dict[str, bytes]
         ET.SubElement(outputs, "Unknown", index=str(index[name]), dependencies=deps)
         ET.SubElement(initial, "Unknown", index=str(index[name]))
 
-    root.set("guid", "{00000000-0000-0000-0000-000000000000}")
+    return stamped(root, entries, "guid")
+
+
+def stamped(root: ET.Element, entries: Dict[str, bytes], attribute: str) -> bytes:
+    """``root`` (a model description) serialised, with ``attribute`` (FMI 2.0 ``guid``, FMI 3.0
+    ``instantiationToken``) set to a UUID from the content: the description with that attribute
+    zeroed and every other archive entry (``entries``: name -> bytes), so the same source always
+    gives the same token."""
+    root.set(attribute, "{00000000-0000-0000-0000-000000000000}")
     digest = hashlib.sha256(ET.tostring(root))
     for name in sorted(entries):
         if name != "modelDescription.xml":
             digest.update(name.encode() + b"\0" + entries[name])
-    root.set("guid", "{" + str(uuid.UUID(digest.hexdigest()[:32])) + "}")
+    root.set(attribute, "{" + str(uuid.UUID(digest.hexdigest()[:32])) + "}")
     ET.indent(root)
     return b'<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="utf-8") + b"\n"
 

@@ -26,7 +26,6 @@ import os
 import re
 import sys
 import tempfile
-import uuid
 import xml.etree.ElementTree as ET
 from pathlib import Path
 from typing import Any, Dict, List, Optional, Tuple, cast
@@ -189,14 +188,7 @@ def complete_model_description(xml: bytes, model: str, entries: Dict[str, bytes]
         ET.SubElement(structure, "Output", valueReference=vr[name], dependencies=inputs if name in feed else "")
     for name in variables.OUTPUTS:
         ET.SubElement(structure, "InitialUnknown", valueReference=vr[name])
-    root.set("instantiationToken", "{00000000-0000-0000-0000-000000000000}")
-    digest = hashlib.sha256(ET.tostring(root))
-    for name in sorted(entries):
-        if name != "modelDescription.xml":
-            digest.update(name.encode() + b"\0" + entries[name])
-    root.set("instantiationToken", "{" + str(uuid.UUID(digest.hexdigest()[:32])) + "}")
-    ET.indent(root)
-    return b'<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="utf-8") + b"\n"
+    return build.stamped(root, entries, "instantiationToken")
 
 
 def main(out: Optional[Path] = None, quiet: bool = False,

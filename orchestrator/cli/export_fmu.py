@@ -5,7 +5,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from scara_cosim.cli.options import add_fmus_argument, add_set_argument
+from scara_cosim.cli.options import add_export_arguments
 from scara_cosim.cosim import scenario
 
 HELP = """\
@@ -38,12 +38,9 @@ def register(sub) -> None:
     p = sub.add_parser("export-fmu", help="write one scenario's closed loop as one FMU (fmpy container, FMI 3.0)",
                        description=HELP % {"names": ", ".join(scenario.available())},
                        formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("scenario", nargs="?", metavar="SCENARIO", help="scenario name or .toml path")
-    add_set_argument(p, "override one value, e.g. --set controller.computation_delay=true (repeatable)")
-    p.add_argument("--out", type=Path, metavar="FILE.fmu", default=Path("ScaraClosedLoop.fmu"),
-                   help="the FMU to write (default: ScaraClosedLoop.fmu in the current folder)")
-    add_fmus_argument(p)
-    p.add_argument("--quiet", action="store_true", help="print nothing but errors")
+    add_export_arguments(p, "override one value, e.g. --set controller.computation_delay=true (repeatable)",
+                         "FILE.fmu", "the FMU to write (default: ScaraClosedLoop.fmu in the current folder)",
+                         Path("ScaraClosedLoop.fmu"))
     p.set_defaults(func=run)
 
 
@@ -55,6 +52,7 @@ def run(args: argparse.Namespace) -> int:
     sc = scenario.load(args.scenario, args.sets)
     out = container.check_target(args.out)
     echo = (lambda line: None) if args.quiet else (lambda line: print(line, file=sys.stderr))
+    ssp.fixed_substeps(sc)              # a fractional delay no fixed-step grid holds: refused before anything
     for w in sc.warnings + container.warnings_for(sc):
         echo(f"warning: {w}")
     fmu_dir = build.ensure_fmus(args.fmus, args.quiet)

@@ -5,7 +5,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from scara_cosim.cli.options import add_fmus_argument, add_set_argument
+from scara_cosim.cli.options import add_export_arguments
 from scara_cosim.cosim import scenario
 
 HELP = """\
@@ -44,12 +44,8 @@ def register(sub) -> None:
     p = sub.add_parser("export-ssp", help="write one scenario as an SSP 1.0 package (.ssp) for other FMI tools",
                        description=HELP % {"names": ", ".join(scenario.available())},
                        formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("scenario", nargs="?", metavar="SCENARIO", help="scenario name or .toml path")
-    add_set_argument(p, "override one value, e.g. --set controller.lambda=10 (repeatable)")
-    p.add_argument("--out", type=Path, metavar="FILE.ssp",
-                   help="the package to write (default: <scenario name>.ssp in the current folder)")
-    add_fmus_argument(p)
-    p.add_argument("--quiet", action="store_true", help="print nothing but errors")
+    add_export_arguments(p, "override one value, e.g. --set controller.lambda=10 (repeatable)", "FILE.ssp",
+                         "the package to write (default: <scenario name>.ssp in the current folder)")
     p.set_defaults(func=run)
 
 

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
+from typing import Optional
 
 
 def add_fmus_argument(p: argparse.ArgumentParser) -> None:
@@ -15,3 +16,14 @@ def add_fmus_argument(p: argparse.ArgumentParser) -> None:
 def add_set_argument(p: argparse.ArgumentParser, help: str) -> None:
     """The repeatable --set SECTION.KEY=VALUE option (``args.sets``), read as scenario.load reads it."""
     p.add_argument("--set", dest="sets", action="append", default=[], metavar="SECTION.KEY=VALUE", help=help)
+
+
+def add_export_arguments(p: argparse.ArgumentParser, set_help: str, out_metavar: str, out_help: str,
+                         out_default: Optional[Path] = None) -> None:
+    """The options of the commands that write one scenario as a file for other tools (export-ssp,
+    export-fmu): SCENARIO, --set, --out FILE, --fmus, --quiet."""
+    p.add_argument("scenario", nargs="?", metavar="SCENARIO", help="scenario name or .toml path")
+    add_set_argument(p, set_help)
+    p.add_argument("--out", type=Path, metavar=out_metavar, default=out_default, help=out_help)
+    add_fmus_argument(p)
+    p.add_argument("--quiet", action="store_true", help="print nothing but errors")

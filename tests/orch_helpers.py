@@ -74,6 +74,12 @@ def cosim(sc, folder: Path, fmu_dir: Path, master: Optional[Master] = None):
     return summary, table(folder)
 
 
+def run(tmp_path: Path, fmu_dir: Path, name: str, sets: Iterable[str], stop_time: Optional[float] = 2.0):
+    """thesis-fig13 with ``sets`` (and ``stop_time``) run into ``tmp_path / name``: (scenario, result.csv rows)."""
+    sc = load(None, sets, stop_time)
+    return sc, cosim(sc, tmp_path / name, fmu_dir)[1]
+
+
 def assert_equal_to(a: np.ndarray, b: np.ndarray, tol: float, columns: Sequence[str] = COLUMNS) -> None:
     """Every column of ``a`` equals ``b`` to ``tol`` (relative and absolute), naming the worst column."""
     assert a.shape == b.shape, (a.shape, b.shape)

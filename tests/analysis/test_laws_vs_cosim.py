@@ -25,7 +25,6 @@ import pytest
 
 from scara_cosim.analysis import laws, linear
 from scara_cosim.cosim import runner, scenario, setups
-from scara_cosim.cosim.master import Master
 
 LAM, ALPHA, GAMMA, PHI = 5.0, 0.5, 0.01, 0.02
 SETUP_OF = {"euler": ("thesis", 0.0), "zoh": ("continuous", 0.0), "zoh_delay": ("delayed", 1.0),
@@ -53,15 +52,6 @@ def _points():
                     out.append(pytest.param(law, model, d, f * ts_max, marks=marks,
                                             id=f"{law}-{model}-{which}-{f}"))
     return out
-
-
-@pytest.fixture(scope="module")
-def master(tmp_path_factory):
-    from scara_cosim.fmutools import build
-    folder = tmp_path_factory.mktemp("fmus")
-    build.build_all(folder)
-    with Master(folder / "ScaraPlant.fmu", folder / "DsmcController.fmu", echo=lambda line: None) as m:
-        yield m
 
 
 @pytest.mark.parametrize("law,model,d,ts", _points())

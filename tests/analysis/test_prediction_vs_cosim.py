@@ -11,7 +11,6 @@ import pytest
 
 from scara_cosim.analysis import linear
 from scara_cosim.cosim import runner, scenario, setups
-from scara_cosim.cosim.master import Master
 
 LAM, ALPHA, GAMMA, PHI = 5.0, 0.5, 0.01, 0.02
 BETA = ALPHA + GAMMA / PHI
@@ -35,15 +34,6 @@ def _points():
         for t in ts:
             out.append(pytest.param(model, t, id=f"{model}-Ts{t:.4f}"))
     return out
-
-
-@pytest.fixture(scope="module")
-def master(tmp_path_factory):
-    from scara_cosim.fmutools import build
-    folder = tmp_path_factory.mktemp("fmus")
-    build.build_all(folder)
-    with Master(folder / "ScaraPlant.fmu", folder / "DsmcController.fmu", echo=lambda line: None) as m:
-        yield m
 
 
 def test_the_limits_are_ordered_as_the_regions_need():

@@ -30,13 +30,8 @@ def fmu_dir(tmp_path_factory):
     return H.built_fmus(tmp_path_factory)
 
 
-def _run(tmp_path, fmu_dir, name, sets, stop_time=2.0):
-    sc = H.load(None, sets, stop_time)
-    return sc, H.cosim(sc, tmp_path / name, fmu_dir)[1]
-
-
 def _bytes(tmp_path, fmu_dir, name, sets):
-    _run(tmp_path, fmu_dir, name, sets)
+    H.run(tmp_path, fmu_dir, name, sets)
     return (tmp_path / name / "result.csv").read_bytes()
 
 
@@ -60,7 +55,7 @@ def test_predictor_without_delay_is_the_thesis_law(tmp_path, fmu_dir):
 @pytest.mark.parametrize("m,d", [(1, 0.5), (4, 0.5), (4, 0.3)], ids=["m1-d0.5", "m4-d0.5-ongrid", "m4-d0.3"])
 def test_fractional_delay_equals_direct_loop(tmp_path, fmu_dir, law, m, d):
     sets = [f"controller.law={law}", f"controller.delay_fraction={d}", f"experiment.plant_substeps={m}"]
-    sc, got = _run(tmp_path, fmu_dir, "gs", sets)
+    sc, got = H.run(tmp_path, fmu_dir, "gs", sets)
     want = direct.simulate_direct(sc)
     on_grid = abs(d * m - round(d * m)) < 1e-9
     assert got.shape == (200 * m + 1 + (0 if on_grid else 200), len(COLUMNS))
@@ -74,14 +69,14 @@ def test_fractional_delay_equals_direct_loop(tmp_path, fmu_dir, law, m, d):
         assert abs(t[i_a] - (k + d) * Ts) < 1e-12 and i_a > i_k
         assert np.all(got[i_k:i_a, TAU] == got[i_k - 1, TAU])          # held over [t_k, t_a)
         assert np.all(got[i_a, TAU] != got[i_a - 1, TAU])              # the new sample from t_a on
-    _, jac = _run(tmp_path, fmu_dir, "jac", sets + ["master.algorithm=jacobi"])
+    _, jac = H.run(tmp_path, fmu_dir, "jac", sets + ["master.algorithm=jacobi"])
     H.assert_equal_to(jac, got, EXACT)
 
 
 def test_predictor_predicts_the_state_where_its_torque_starts(tmp_path, fmu_dir):
     """Nominal model = plant (no friction): the predicted e at t_k + d Ts (the sample's output e,
     shown from t_a on) is the arm's e there, to the prediction's RK4 and the plant's DP5 accuracy."""
-    sc, got = _run(tmp_path, fmu_dir, "p", ["controller.law=2", "controller.delay_fraction=0.5",
+    sc, got = H.run(tmp_path, fmu_dir, "p", ["controller.law=2", "controller.delay_fraction=0.5",
                                             "plant.rtol=1e-10", "plant.atol=1e-12"])
     t = got[:, 0]
     col = {n: COLUMNS.index(n) for n in ("q1", "q2", "e1", "e2", "q1_d", "q2_d")}

@@ -26,11 +26,6 @@ def fmu_dir(tmp_path_factory):
     return H.built_fmus(tmp_path_factory)
 
 
-def _run(tmp_path, fmu_dir, name, sets, stop_time=2.0):
-    sc = H.load(None, sets, stop_time)
-    return sc, H.cosim(sc, tmp_path / name, fmu_dir)[1]
-
-
 INTEGRATORS = pytest.mark.parametrize("integ", [0, 1], ids=["adaptive", "euler"])
 SUBSTEPS = pytest.mark.parametrize("m", [1, 4], ids=["substeps1", "substeps4"])
 
@@ -41,7 +36,7 @@ SUBSTEPS = pytest.mark.parametrize("m", [1, 4], ids=["substeps1", "substeps4"])
 def test_gauss_seidel_equals_direct_loop(tmp_path, fmu_dir, integ, m, delay):
     sets = [f"plant.integrator={integ}", f"experiment.plant_substeps={m}",
             f"controller.computation_delay={str(delay).lower()}"]
-    sc, got = _run(tmp_path, fmu_dir, "gs", sets)
+    sc, got = H.run(tmp_path, fmu_dir, "gs", sets)
     want = direct.simulate_direct(sc)
     assert got.shape == (200 * m + 1, len(COLUMNS))
     H.assert_equal_to(got, want, EXACT)
@@ -56,10 +51,10 @@ def test_jacobi_sample_delay(tmp_path, fmu_dir, integ, m):
     orderings are the same loop; with computation_delay = false Jacobi is that same delayed loop
     (docs/model.md section 5: the master adds the sample of delay the controller did not ask for)."""
     base = [f"plant.integrator={integ}", f"experiment.plant_substeps={m}"]
-    _, gs0 = _run(tmp_path, fmu_dir, "gs0", base)
-    _, gs1 = _run(tmp_path, fmu_dir, "gs1", base + ["controller.computation_delay=true"])
-    _, j0 = _run(tmp_path, fmu_dir, "j0", base + ["master.algorithm=jacobi"])
-    _, j1 = _run(tmp_path, fmu_dir, "j1", base + ["master.algorithm=jacobi", "controller.computation_delay=true"])
+    _, gs0 = H.run(tmp_path, fmu_dir, "gs0", base)
+    _, gs1 = H.run(tmp_path, fmu_dir, "gs1", base + ["controller.computation_delay=true"])
+    _, j0 = H.run(tmp_path, fmu_dir, "j0", base + ["master.algorithm=jacobi"])
+    _, j1 = H.run(tmp_path, fmu_dir, "j1", base + ["master.algorithm=jacobi", "controller.computation_delay=true"])
     H.assert_equal_to(j1, gs1, EXACT)
     H.assert_equal_to(j0, gs1, EXACT)
     H.assert_equal_to(j0, j1, EXACT)
@@ -86,8 +81,8 @@ def test_substeps_same_samples_within_integrator_tolerance(tmp_path, fmu_dir, de
     Full 20 s run (errors would accumulate, if they did, over the whole run).
     """
     d = str(delay).lower()
-    sc1, one = _run(tmp_path, fmu_dir, "m1", [f"controller.computation_delay={d}"], stop_time=None)
-    _, four = _run(tmp_path, fmu_dir, "m4", [f"controller.computation_delay={d}",
+    sc1, one = H.run(tmp_path, fmu_dir, "m1", [f"controller.computation_delay={d}"], stop_time=None)
+    _, four = H.run(tmp_path, fmu_dir, "m4", [f"controller.computation_delay={d}",
                                               "experiment.plant_substeps=4"], stop_time=None)
     assert sc1.plant["integrator"] == 0 and sc1.experiment["stop_time"] == 20.0
     rtol, atol = sc1.plant["rtol"], sc1.plant["atol"]
@@ -112,8 +107,8 @@ def _within_tolerance(a, b, rtol, atol):
 def test_substeps_check_can_fail(tmp_path, fmu_dir):
     """The same check on the Euler plant, where 4 substeps are a different difference model
     (4 Euler steps of Ts/4), must fail: the check above is not vacuous."""
-    sc1, one = _run(tmp_path, fmu_dir, "e1", ["plant.integrator=1"])
-    _, four = _run(tmp_path, fmu_dir, "e4", ["plant.integrator=1", "experiment.plant_substeps=4"])
+    sc1, one = H.run(tmp_path, fmu_dir, "e1", ["plant.integrator=1"])
+    _, four = H.run(tmp_path, fmu_dir, "e4", ["plant.integrator=1", "experiment.plant_substeps=4"])
     with pytest.raises(AssertionError):
         _within_tolerance(four[::4], one, sc1.plant["rtol"], sc1.plant["atol"])
 

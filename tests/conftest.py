@@ -86,15 +86,28 @@ def _logger(env, instance_name, status, category, message):
     _ROUTES.setdefault(name, []).append(msg)
 
 
+_LOGGER = fmi2CallbackLoggerTYPE(_logger)       # lives as long as the process
 _CALLBACKS = fmi2CallbackFunctions()
-_CALLBACKS.logger = fmi2CallbackLoggerTYPE(_logger)
+_CALLBACKS.logger = _LOGGER
 _CALLBACKS.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
 _CALLBACKS.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-try:
-    from fmpy.logging import addLoggerProxy
-    addLoggerProxy(byref(_CALLBACKS))
-except Exception:  # pragma: no cover - the raw (unformatted) message is still delivered
-    pass
+
+
+def _take_logger_proxy() -> None:
+    """fmpy's logger proxy has one process-wide slot, the logger of its last user: a run with a native
+    FMU takes it for its own messages (and leaves its dispatcher there), so every instance made here
+    takes it back first; ``_logger`` lives as long as the process."""
+    try:
+        from fmpy.logging import addLoggerProxy
+        fresh = fmi2CallbackFunctions()      # the proxy takes the logger of a struct it has not proxied yet
+        fresh.logger = _LOGGER
+        addLoggerProxy(byref(fresh))          # the slot: _LOGGER
+        addLoggerProxy(byref(_CALLBACKS))     # _CALLBACKS.logger: the proxy (once)
+    except Exception:  # pragma: no cover - the raw (unformatted) message is still delivered
+        pass
+
+
+_take_logger_proxy()
 
 _COUNTER = itertools.count()
 _KEEP_LOADED: List[Any] = []
@@ -121,6 +134,7 @@ class Instance:
         self.slave = FMU2Slave(guid=fmu.md.guid, unzipDirectory=fmu.unzipdir,
                                modelIdentifier=fmu.md.coSimulation.modelIdentifier,
                                instanceName=self.name)
+        _take_logger_proxy()
         self.slave.instantiate(loggingOn=True, callbacks=_CALLBACKS)
         self.freed = False
 

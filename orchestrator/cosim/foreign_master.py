@@ -134,8 +134,7 @@ class ForeignMaster:
         if missing:
             raise UserError(f"scenario {sc.name} needs the {', '.join(missing)} FMU, which the master was not given")
         if self._formatting:               # another fmpy user may have taken the proxy's slot since
-            formatted_log.acquire()
-            formatted_log.release()
+            formatted_log.retake()
         with deferred_interrupts():
             try:
                 self._fresh(roles)
@@ -182,6 +181,7 @@ class _Run:
         except Exception as exc:
             from fmpy.fmi1 import FMICallException
             if isinstance(exc, FMICallException):
+                self.inst[role].failed(exc.status)
                 status = str(exc).split("returned with status ")[-1].strip(".") if "status" in str(exc) else str(exc)
                 raise StepFailed(self._msg(role, call, status), self.t, "fatal" in str(exc).lower()) from None
             raise
@@ -287,13 +287,12 @@ class _Run:
         order = (["disturbance"] if "disturbance" in self.inst else []) + ["plant", "controller"]
         for role in order:
             inst = self.inst[role]
-            slave = inst.slave
-            self._do(role, "setupExperiment", functools.partial(slave.setupExperiment, startTime=0.0, stopTime=stop))
+            self._do(role, "setupExperiment", functools.partial(inst.setup, 0.0, stop))
             self._starts(role, getattr(sc, role))
-            self._do(role, "enterInitializationMode", slave.enterInitializationMode)
+            self._do(role, "enterInitializationMode", inst.enter)
             if role == "plant" and "disturbance" in self.inst:
                 self._push("plant", "disturbance")
-            self._do(role, "exitInitializationMode", slave.exitInitializationMode)
+            self._do(role, "exitInitializationMode", inst.initialised)
             self._read(role)
 
     def _starts(self, role: str, values: Dict[str, Any]) -> None:
@@ -319,13 +318,10 @@ class _Run:
                      [v for v, _ in pairs], [x for _, x in pairs])
 
     def _ended(self, completed: bool, reason: str, t: float, message: str) -> RunInfo:
-        log = [x for inst in self.inst.values() if inst is not None for x in inst.messages]
         for inst in self.inst.values():
-            if inst is not None and inst.alive:
-                try:
-                    inst.slave.terminate()
-                except Exception:
-                    inst.close()
+            if inst is not None:
+                inst.terminate()        # once, where the instance's state allows it
+        log = [x for inst in self.inst.values() if inst is not None for x in inst.messages]
         return RunInfo(completed, reason, t, message, 0, log)
 
 

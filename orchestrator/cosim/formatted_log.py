@@ -1,17 +1,20 @@
-"""A native FMI 2.0 FMU's printf-style messages, formatted, without taking fmpy's logger from anyone else.
+"""A native FMI 2.0 FMU's printf-style messages, formatted, with no pointer of anyone else's ever called.
 
 A native FMU calls its logger with a printf format and variadic arguments, which ctypes cannot pass
 to Python.  fmpy's C logger proxy (``fmpy.logging.addLoggerProxy``) formats them, then calls ONE
 process-wide Python logger: the one given to its last call.  Every other user of the proxy in the
-process (fmpy's own default callbacks, a test's fixtures) shares that one slot.
+process (fmpy's own default callbacks, ``instantiate_fmu(logger=...)``, a test's fixtures) shares
+that one slot, and fmpy keeps the callback it holds alive only as long as the FMU object that set it.
 
-So this module takes the slot only while it is needed (``acquire`` ... ``release``, counted), and
-gives it back: it finds the slot once, by setting it to two sentinels and comparing the proxy
-library's writable memory, saves what was there, installs ``_dispatch`` (a callback that lives as
-long as the process, so the proxy never calls a freed one), which routes each message by its
-componentEnvironment to our instance and hands every other message on to the logger it displaced,
-and writes that one back at the last release.  When the slot cannot be found (another fmpy build),
-``acquire`` returns False and the messages arrive as their raw format strings.
+So this module never keeps, calls or writes back what it finds in the slot: a raw address there may
+already be freed.  ``acquire`` finds the slot once (by setting it to two sentinels and comparing the
+proxy library's writable memory) and puts ``_dispatch`` into it, a callback that lives as long as the
+process; ``_dispatch`` routes each message by its componentEnvironment to our instance, and counts and
+drops a message it cannot route (``dropped``).  The slot is taken again before every run and before an
+instance is closed (another fmpy user may have taken it since), and is left holding ``_dispatch``
+after the last ``release``: another user takes it back by its next ``addLoggerProxy`` (fmpy's
+``instantiate_fmu(logger=...)`` does).  When the slot cannot be found (another fmpy build), ``acquire``
+returns False and the messages arrive as their raw format strings.
 """
 from __future__ import annotations
 
@@ -21,7 +24,7 @@ from typing import Any, Callable, Dict, List, Optional, Tuple
 
 _ROUTES: Dict[int, Callable[..., None]] = {}        # componentEnvironment -> an instance's logger
 _LOCK = threading.Lock()
-_STATE: Dict[str, Any] = {"slot": None, "probed": False, "count": 0, "previous": 0, "callback": None}
+_STATE: Dict[str, Any] = {"slot": None, "probed": False, "count": 0, "callback": None, "dropped": 0}
 _NEXT = [0]
 
 
@@ -30,11 +33,13 @@ def _dispatch(env: Any, instance: Any, status: int, category: Any, message: Any)
     route = _ROUTES.get(int(key or 0))
     if route is not None:
         route(env, instance, status, category, message)
-        return
-    previous = _STATE["previous"]
-    if previous:                 # another user's message: to the logger it set
-        from fmpy.fmi2 import fmi2CallbackLoggerTYPE
-        fmi2CallbackLoggerTYPE(previous)(env, instance, status, category, message)
+    else:                        # not ours (another user's, or an instance already forgotten)
+        _STATE["dropped"] += 1
+
+
+def dropped() -> int:
+    """How many messages reached the slot that no instance of ours could take (dropped)."""
+    return int(_STATE["dropped"])
 
 
 def _writable_pages(name: str) -> List[Tuple[int, int]]:
@@ -49,7 +54,7 @@ def _writable_pages(name: str) -> List[Tuple[int, int]]:
 
 
 def _probe() -> Optional[int]:
-    """The address of the proxy's logger slot, its value left as it was; None when not found."""
+    """The address of the proxy's logger slot (left holding a sentinel of ours); None when not found."""
     from fmpy.fmi2 import fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
     from fmpy.logging import addLoggerProxy, logging as lib
     pages = _writable_pages(str(lib._name))
@@ -64,7 +69,6 @@ def _probe() -> Optional[int]:
                 out[lo + off] = int.from_bytes(data[off:off + 8], "little")
         return out
 
-    before = words()
     seen = []
     for _ in range(2):
         cb = fmi2CallbackFunctions()
@@ -77,9 +81,7 @@ def _probe() -> Optional[int]:
     hits = [a for a, v in seen[0][1].items() if v == seen[0][0] and seen[1][1].get(a) == seen[1][0]]
     if len(hits) != 1:
         return None
-    slot = hits[0]
-    ctypes.c_void_p.from_address(slot).value = before[slot] or None
-    return slot
+    return hits[0]
 
 
 def acquire() -> bool:
@@ -93,29 +95,30 @@ def acquire() -> bool:
             except Exception:            # no /proc, no proxy library: raw messages
                 _STATE["slot"] = None
             _STATE["callback"] = fmi2CallbackLoggerTYPE(_dispatch)
-        slot = _STATE["slot"]
-        if slot is None:
+        if _STATE["slot"] is None:
             return False
-        ours = ctypes.cast(_STATE["callback"], ctypes.c_void_p).value
-        current = ctypes.c_void_p.from_address(slot).value or 0
-        if current != ours:              # first user, or someone else set it since: hand theirs on
-            _STATE["previous"] = current
-            ctypes.c_void_p.from_address(slot).value = ours
+        _take()
         _STATE["count"] += 1
         return True
 
 
-def release() -> None:
-    """Give the slot back at the last release (unless someone else has taken it since)."""
+def _take() -> None:
+    """Our dispatcher into the slot (whatever it held is neither kept nor called)."""
+    ctypes.c_void_p.from_address(_STATE["slot"]).value = ctypes.cast(_STATE["callback"], ctypes.c_void_p).value
+
+
+def retake() -> None:
+    """The slot ours again while instances of ours live (another fmpy user may have taken it since)."""
     with _LOCK:
-        if _STATE["count"] == 0:
-            return
-        _STATE["count"] -= 1
-        slot = _STATE["slot"]
-        if _STATE["count"] == 0 and slot is not None:
-            ours = ctypes.cast(_STATE["callback"], ctypes.c_void_p).value
-            if (ctypes.c_void_p.from_address(slot).value or 0) == ours:
-                ctypes.c_void_p.from_address(slot).value = _STATE["previous"] or None
+        if _STATE["count"] > 0 and _STATE["slot"] is not None:
+            _take()
+
+
+def release() -> None:
+    """One user fewer; the slot keeps our dispatcher, which lives as long as the process."""
+    with _LOCK:
+        if _STATE["count"] > 0:
+            _STATE["count"] -= 1
 
 
 def callbacks(route: Callable[..., None]) -> Tuple[Any, int]:
@@ -132,16 +135,12 @@ def callbacks(route: Callable[..., None]) -> Tuple[Any, int]:
         _NEXT[0] += 1
         key = _NEXT[0]
         _ROUTES[key] = route
-        slot = _STATE["slot"]
         cb = fmi2CallbackFunctions()
         cb.logger = _STATE["callback"]
         cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
         cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
         cb.componentEnvironment = ctypes.c_void_p(key)
-        saved = ctypes.c_void_p.from_address(slot).value if slot is not None else None
-        addLoggerProxy(ctypes.byref(cb))       # cb.logger becomes the proxy (the slot: ours again)
-        if slot is not None:
-            ctypes.c_void_p.from_address(slot).value = saved
+        addLoggerProxy(ctypes.byref(cb))       # cb.logger becomes the proxy; the slot: our dispatcher
     return cb, key
 
 

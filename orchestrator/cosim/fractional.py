@@ -46,7 +46,7 @@ class Io(NamedTuple):
     vco: Any
     nco: int
     dist: Optional[Tuple]           # (step_d, get_d, cd, vdo, vpd, u_d) or None
-    failed: Callable[[str, int], None]
+    failed: Callable[[str, int, str], None]   # (call, status, 'p' | 'c' | 'd')
 
 
 def sample(k: int, Ts: float, m: int, d: float, sink: Callable, io: Io, interrupted: List[bool]) -> Optional[float]:
@@ -62,24 +62,24 @@ def sample(k: int, Ts: float, m: int, d: float, sink: Callable, io: Io, interrup
         if not sink(tj, io.y, io.u):
             return tj
         if (st := io.step_p(io.cp, tj, t1 - tj, 1)) > 1:
-            failed(STEP, st)
+            failed(STEP, st, "p")
         if io.dist is not None:
             step_d, get_d, cd, vdo, vpd, u_d = io.dist
             if (st := step_d(cd, tj, t1 - tj, 1)) > 1:
-                failed(STEP, st)
+                failed(STEP, st, "d")
             if (st := get_d(cd, vdo, 2, u_d)) > 1:
-                failed(GET, st)
+                failed(GET, st, "d")
             if (st := io.set_p(io.cp, vpd, 2, u_d)) > 1:
-                failed(SET, st)
+                failed(SET, st, "p")
         if (st := io.get_p(io.cp, io.vpo, io.npo, io.y)) > 1:
-            failed(GET, st)
+            failed(GET, st, "p")
         if i + 1 == i_a:
             if (st := io.step_c(io.cc, t, t_a - t, 1)) > 1:
-                failed(STEP, st)
+                failed(STEP, st, "c")
             if (st := io.get_c(io.cc, io.vco, io.nco, io.u)) > 1:
-                failed(GET, st)
+                failed(GET, st, "c")
             if (st := io.set_p(io.cp, io.vpi, 2, io.u_p)) > 1:
-                failed(SET, st)
+                failed(SET, st, "p")
     if (st := io.step_c(io.cc, t_a, (k + 1) * Ts - t_a, 1)) > 1:
-        failed(STEP, st)
+        failed(STEP, st, "c")
     return None

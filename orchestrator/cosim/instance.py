@@ -1,6 +1,12 @@
 """One FMU instance as the masters hold it: fmpy's FMU2Slave (or an FMI 3.0 one behind the same calls)
 instantiated with logging on, its messages collected, abandoned rather than freed after fmi2Fatal.
 
+The instance knows its FMI state (``state``): instantiated, initialising, stepping, terminated, error or
+abandoned (after fmi2Fatal), and ``terminate``, ``reset`` and ``close`` make only the calls that FMI 2.0
+(and 3.0) allow from it: fmi2Terminate only while stepping (once), fmi2Reset and fmi2FreeInstance from any
+state but abandoned, nothing at all after fmi2Fatal.  A call that fails with fmi2Error leaves the instance
+in the error state (``failed``), from which only a reset or freeing it is allowed.
+
 A native FMI 2.0 FMU of another tool logs printf formats with variadic arguments, which ctypes
 cannot pass to Python: such an instance (``formatted``) logs through fmpy's C logger proxy, which
 formats the message (cosim/formatted_log.py).
@@ -20,6 +26,15 @@ _STATUS = ["OK", "WARNING", "DISCARD", "ERROR", "FATAL", "PENDING"]
 
 
 _ABANDONED: List["_Slave"] = []     # instances that reported fmi2Fatal (see _Slave.abandon)
+
+# the FMI states of an instance (the standard's state machine, as far as a master needs it)
+INSTANTIATED = "instantiated"     # after fmi2Instantiate or fmi2Reset
+INITIALISING = "initialising"     # between fmi2EnterInitializationMode and fmi2ExitInitializationMode
+STEPPING = "stepping"             # initialised: stepComplete, or stepFailed after a discarded step
+TERMINATED = "terminated"         # after fmi2Terminate
+ERROR = "error"                   # a call returned fmi2Error: only fmi2Reset or fmi2FreeInstance
+ABANDONED = "abandoned"           # a call returned fmi2Fatal: no call at all, ever
+FREED = "freed"                   # after fmi2FreeInstance
 
 
 
@@ -43,7 +58,7 @@ class _Slave:
         self.fmu, self.name = fmu, name
         self.echo = None          # what fmi2Instantiate logs goes into the error below, if it fails
         self.messages: List[str] = []
-        self.alive = False
+        self.state = FREED        # until fmi2Instantiate succeeds
         self.used = False         # initialised by a run since it was instantiated or reset
         cwd = os.getcwd()
         fmi3 = fmu.model_description.fmiVersion.startswith("3.")
@@ -83,8 +98,64 @@ class _Slave:
             # pythonfmu 0.7 writes into freed memory at process exit unless its PyState
             # is released now (it can abort the process: see orchestrator/fmutools/pythonfmu_exit.py)
             pythonfmu_exit.release_state(self.slave.dll)
-        self.alive = True
+        self.state = INSTANTIATED
         self.echo = echo
+
+    @property
+    def alive(self) -> bool:
+        """Instantiated and neither freed nor abandoned: the instance may still be called."""
+        return self.state not in (FREED, ABANDONED)
+
+    def call(self, fn: Callable[..., Any], *args: Any, **kwargs: Any) -> Any:
+        """``fn(*args, **kwargs)``, one of this instance's fmpy calls; a failing call's FMICallException
+        names this instance (``exc.who``) and leaves the state it reported (``failed``)."""
+        try:
+            return fn(*args, **kwargs)
+        except Exception as exc:
+            status = getattr(exc, "status", None)
+            if isinstance(status, int):
+                exc.who = self           # type: ignore[attr-defined]
+                self.failed(status)
+            raise
+
+    def setup(self, start: float, stop: float) -> None:
+        """fmi2SetupExperiment(start, stop) [s]."""
+        self.call(self.slave.setupExperiment, startTime=start, stopTime=stop)
+
+    def enter(self) -> None:
+        """fmi2EnterInitializationMode."""
+        self.call(self.slave.enterInitializationMode)
+        self.state = INITIALISING
+
+    def initialised(self) -> None:
+        """fmi2ExitInitializationMode: the instance steps from now on."""
+        self.call(self.slave.exitInitializationMode)
+        self.state = STEPPING
+
+    def failed(self, status: int) -> None:
+        """A call of this instance returned ``status`` (2 discard, 3 error, 4 fatal): the state it is in now.
+        A discarded step leaves it stepping (stepFailed, which may be terminated)."""
+        if status >= 4:
+            self.abandon()
+        elif status == 3 and self.alive:
+            self.state = ERROR
+
+    def terminate(self) -> None:
+        """fmi2Terminate, once, and only while stepping (a failing terminate leaves the error state)."""
+        if self.state != STEPPING:
+            return
+        try:
+            self.slave.terminate()
+            self.state = TERMINATED
+        except Exception as exc:
+            self.failed(getattr(exc, "status", 3))
+
+    def reset(self) -> None:
+        """fmi2Reset (allowed from every state but abandoned and freed); raises when it fails."""
+        if not self.alive:
+            raise RuntimeError(f"{self.name}: fmi2Reset of an instance that is {self.state}")
+        self.slave.reset()
+        self.state = INSTANTIATED
 
     def _log(self, env, instance, status, category, message) -> None:
         text = message.decode("utf-8", "replace") if message else ""
@@ -107,11 +178,11 @@ class _Slave:
             (reals if kind == spec.REAL else ints if kind == spec.INTEGER else bools).append(
                 (self.fmu.vr(name), value))
         if reals:
-            self.slave.setReal([v for v, _ in reals], [float(x) for _, x in reals])
+            self.call(self.slave.setReal, [v for v, _ in reals], [float(x) for _, x in reals])
         if ints:
-            self.slave.setInteger([v for v, _ in ints], [int(x) for _, x in ints])
+            self.call(self.slave.setInteger, [v for v, _ in ints], [int(x) for _, x in ints])
         if bools:
-            self.slave.setBoolean([v for v, _ in bools], [bool(x) for _, x in bools])
+            self.call(self.slave.setBoolean, [v for v, _ in bools], [bool(x) for _, x in bools])
 
     def abandon(self) -> None:
         """After fmi2Fatal: never call the instance again (FMI 2.0 allows no further call;
@@ -119,22 +190,23 @@ class _Slave:
         fatal error, and its fmi2FreeInstance releases them a second time, corrupting the
         interpreter's heap).  The instance is kept referenced, never freed."""
         if self.alive:
-            self.alive = False
+            self.state = ABANDONED
             _ABANDONED.append(self)
 
     def close(self) -> None:
+        """fmi2Terminate where the state allows it, then fmi2FreeInstance; nothing after fmi2Fatal."""
+        if self.alive:
+            if hasattr(self, "_env_key"):
+                formatted_log.retake()     # its last messages (terminate, free) reach it
+            self.terminate()
+            if self.alive:                 # a failing terminate may have reported fmi2Fatal
+                self.state = FREED
+                try:
+                    self.slave.freeInstance()
+                except Exception:
+                    pass
+        # the instance can no longer log: its messages go nowhere now
         formatted_log.forget(getattr(self, "_env_key", -1))
-        if not self.alive:
-            return
-        self.alive = False
-        try:
-            self.slave.terminate()
-        except Exception:
-            pass
-        try:
-            self.slave.freeInstance()
-        except Exception:
-            pass
 
 
 def _one_line(text: str) -> str:
@@ -150,10 +222,11 @@ def fresh(inst: Optional["_Slave"], make: Callable[[], "_Slave"]) -> "_Slave":
         if not inst.used:
             return inst
         try:
-            inst.slave.reset()
+            inst.reset()
             inst.messages.clear()
             inst.used = False
             return inst
-        except Exception:
+        except Exception as exc:
+            inst.failed(getattr(exc, "status", 3))
             inst.close()
     return make()

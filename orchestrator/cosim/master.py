@@ -44,7 +44,7 @@ from typing import Callable, Dict, List, Optional, cast
 
 from scara_cosim.controller import variables as controller_vars
 from scara_cosim.cosim import fractional
-from scara_cosim.cosim.instance import _ABANDONED as _ABANDONED, _Slave, fresh
+from scara_cosim.cosim.instance import _ABANDONED as _ABANDONED, STEPPING, _Slave, fresh
 from scara_cosim.cosim.interrupts import (
     _SIGINT,
     deferred_interrupts as deferred_interrupts,
@@ -96,10 +96,15 @@ def _checked(slave, name: str) -> Callable:
     return gil_calls.holding_gil(raw)
 
 
-def _failed(name: str, status: int):
-    """Raise fmpy's FMICallException for a call that returned ``status`` (> fmi2Warning)."""
+def _failed(name: str, status: int, who: Optional[_Slave] = None):
+    """Raise fmpy's FMICallException for a call of ``who`` that returned ``status`` (> fmi2Warning);
+    ``who`` is left in the state that status reports (``_Slave.failed``) and named by ``exc.who``."""
     from fmpy.fmi1 import FMICallException
-    raise FMICallException(function=name, status=status)
+    exc = FMICallException(function=name, status=status)
+    if who is not None:
+        exc.who = who                  # type: ignore[attr-defined]
+        who.failed(status)
+    raise exc
 
 
 def _array(n: int):
@@ -224,15 +229,15 @@ class Master:
             if dist is not None:     # first: the plant starts with d(0) at its inputs (as libcosim does)
                 fmus.insert(0, (dist, sc.disturbance, dist_vars.TABLE))
             for inst, values, table in fmus:
-                inst.slave.setupExperiment(startTime=0.0, stopTime=stop)
+                inst.setup(0.0, stop)
                 inst.set_start_values(values, table)
-                inst.slave.enterInitializationMode()
+                inst.enter()
                 if inst is plant and dist is not None:
-                    inst.slave.setReal(list(self.vr_plant_dist), list(self.u_dist))
-                inst.slave.exitInitializationMode()
+                    inst.call(inst.slave.setReal, list(self.vr_plant_dist), list(self.u_dist))
+                inst.initialised()
                 if inst is dist:
                     assert self.vr_dist_out is not None          # set with the disturbance FMU
-                    self.u_dist[:] = inst.slave.getReal(list(self.vr_dist_out))
+                    self.u_dist[:] = inst.call(inst.slave.getReal, list(self.vr_dist_out))
             phase = "stepping"
             get_p, set_p, step_p = (_checked(plant.slave, f) for f in ("fmi2GetReal", "fmi2SetReal", "fmi2DoStep"))
             get_c, set_c, step_c = (_checked(ctrl.slave, f) for f in ("fmi2GetReal", "fmi2SetReal", "fmi2DoStep"))
@@ -255,28 +260,30 @@ class Master:
                 get_d, step_d = (_checked(dist.slave, f) for f in ("fmi2GetReal", "fmi2DoStep"))
                 cd, vdo, vpd, u_d = dist.slave.component, self.vr_dist_out, self.vr_plant_dist, self.u_dist
                 if (st := get_d(cd, vdo, 2, u_d)) > 1:
-                    _failed(GET, st)
+                    _failed(GET, st, dist)
                 if (st := set_p(cp, vpd, 2, u_d)) > 1:
-                    _failed(SET, st)
+                    _failed(SET, st, plant)
             if (st := get_p(cp, vpo, npo, y)) > 1:
-                _failed(GET, st)
+                _failed(GET, st, plant)
             if frac:
+                who = {"p": plant, "c": ctrl, "d": dist}
                 io = fractional.Io(step_p, get_p, set_p, cp, vpo, npo, vpi, u_p, y, u, step_c, get_c, cc, vco, nco,
-                                   (step_d, get_d, cd, vdo, vpd, u_d) if dist is not None else None, _failed)
+                                   (step_d, get_d, cd, vdo, vpd, u_d) if dist is not None else None,
+                                   lambda name, st, w: _failed(name, st, who[w]))
             for k in range(n_samples):
                 t = k * Ts
                 if jacobi:
                     if (st := get_c(cc, vco, nco, u)) > 1:          # outputs of the last step first
-                        _failed(GET, st)
+                        _failed(GET, st, ctrl)
                     if (st := set_c(cc, vci, 4, y_c)) > 1:
-                        _failed(SET, st)
+                        _failed(SET, st, ctrl)
                 else:
                     if (st := set_c(cc, vci, 4, y_c)) > 1:
-                        _failed(SET, st)
+                        _failed(SET, st, ctrl)
                     if (st := get_c(cc, vco, nco, u)) > 1:
-                        _failed(GET, st)
+                        _failed(GET, st, ctrl)
                 if (st := set_p(cp, vpi, 2, u_p)) > 1:
-                    _failed(SET, st)
+                    _failed(SET, st, plant)
                 if one:             # h = Ts / 1 = Ts exactly: the times and steps of the loop below
                     if interrupted[0]:
                         raise KeyboardInterrupt
@@ -284,11 +291,11 @@ class Master:
                         return self._ended(False, "stopped", t, "")
                     dt = (k + 1) * Ts - t
                     if (st := step_p(cp, t, dt, 1)) > 1:
-                        _failed(STEP, st)
+                        _failed(STEP, st, plant)
                     if (st := get_p(cp, vpo, npo, y)) > 1:
-                        _failed(GET, st)
+                        _failed(GET, st, plant)
                     if (st := step_c(cc, t, dt, 1)) > 1:
-                        _failed(STEP, st)
+                        _failed(STEP, st, ctrl)
                 elif frac:          # the torque of sample k starts to act at t_k + d Ts
                     t_stop = fractional.sample(k, Ts, m, d, sink, io, interrupted)
                     if t_stop is not None:
@@ -302,30 +309,30 @@ class Master:
                         if not push(tj, y, u):
                             return self._ended(False, "stopped", tj, "")
                         if (st := step_p(cp, tj, (n + 1) * h - tj, 1)) > 1:
-                            _failed(STEP, st)
+                            _failed(STEP, st, plant)
                         if dist is not None:
                             if (st := step_d(cd, tj, (n + 1) * h - tj, 1)) > 1:
-                                _failed(STEP, st)
+                                _failed(STEP, st, dist)
                             if (st := get_d(cd, vdo, 2, u_d)) > 1:
-                                _failed(GET, st)
+                                _failed(GET, st, dist)
                             if (st := set_p(cp, vpd, 2, u_d)) > 1:
-                                _failed(SET, st)
+                                _failed(SET, st, plant)
                         if (st := get_p(cp, vpo, npo, y)) > 1:
-                            _failed(GET, st)
+                            _failed(GET, st, plant)
                     if (st := step_c(cc, t, (k + 1) * Ts - t, 1)) > 1:
-                        _failed(STEP, st)
+                        _failed(STEP, st, ctrl)
                 if progress is not None and k % every == 0:
                     progress(t)
             t = stop
             # the final point: the controller's sample at stop_time as the master would use it
             if jacobi:
                 if (st := get_c(cc, vco, nco, u)) > 1:
-                    _failed(GET, st)
+                    _failed(GET, st, ctrl)
             else:
                 if (st := set_c(cc, vci, 4, y_c)) > 1:
-                    _failed(SET, st)
+                    _failed(SET, st, ctrl)
                 if (st := get_c(cc, vco, nco, u)) > 1:
-                    _failed(GET, st)
+                    _failed(GET, st, ctrl)
             if not push(stop, y, u):
                 return self._ended(False, "stopped", stop, "")
             if progress is not None:
@@ -352,17 +359,13 @@ class Master:
 
     def _ended(self, completed: bool, reason: str, t: float, message: str) -> RunInfo:
         n_deriv = 0
-        if self.plant is not None and self.plant.alive:
+        if self.plant is not None and self.plant.state == STEPPING:
             try:
                 n_deriv = self.plant.slave.getInteger(list(self.vr_nderiv))[0]
             except Exception:
                 pass
         active = [inst for inst in self._active if inst is not None]
-        log = [m for inst in active for m in inst.messages]
         for inst in active:
-            if inst is not None and inst.alive:
-                try:
-                    inst.slave.terminate()
-                except Exception:
-                    inst.close()
+            inst.terminate()            # once, where the instance's state allows it
+        log = [m for inst in active for m in inst.messages]
         return RunInfo(completed, reason, t, message, n_deriv, log)

@@ -242,10 +242,10 @@ class MeMaster:
             cs.insert(0, (dist, sc.disturbance, dist_vars.TABLE))
         for inst, values, table in cs:
             inst.used = True
-            inst.slave.setupExperiment(startTime=0.0, stopTime=stop)
+            inst.setup(0.0, stop)
             inst.set_start_values(values, table)
-            inst.slave.enterInitializationMode()
-            inst.slave.exitInitializationMode()
+            inst.enter()
+            inst.initialised()
         reals = [(vr(n), float(v)) for n, v in sc.plant.items() if plant_vars.ROWS[n].type == spec.REAL]
         ints = [(vr(n), int(v)) for n, v in sc.plant.items() if plant_vars.ROWS[n].type == spec.INTEGER]
         p.setFloat64([v for v, _ in reals], [x for _, x in reals])

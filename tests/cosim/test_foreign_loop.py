@@ -342,20 +342,32 @@ def test_columns_prefix_a_shared_name(ours):
 
 
 @needs_gcc
-def test_a_native_fmus_formatted_messages_leave_fmpys_logger_to_its_owner(ours, foreign, tmp_path):
-    """fmpy's C logger proxy has one process-wide slot for its Python logger (the test fixtures' own
-    FMUs log through it too).  A run with a native FMU takes it for its messages and gives it back:
-    after the run the slot holds what it held before, and the native FMU's message arrived formatted."""
+def test_a_native_fmus_formatted_messages_never_call_what_was_in_fmpys_slot(ours, foreign, tmp_path):
+    """fmpy's C logger proxy has one process-wide slot for its Python logger, whose owner may be freed at
+    any time.  A run with a native FMU puts its own dispatcher there (a callback that lives as long as the
+    process) and leaves it there; a message it cannot route is counted and dropped, never handed to what
+    the slot held before; the native FMU's own message arrived formatted."""
     import ctypes
+
+    from fmpy.fmi2 import fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
+    from fmpy.logging import addLoggerProxy
 
     from scara_cosim.cosim import formatted_log
     if not formatted_log.acquire():
         pytest.skip("fmpy's logger proxy slot was not found in this fmpy build: messages arrive raw")
     formatted_log.release()
     slot = formatted_log._STATE["slot"]
-    before = ctypes.c_void_p.from_address(slot).value
+    heard = []
+    other = fmi2CallbackFunctions()
+    other.logger = fmi2CallbackLoggerTYPE(lambda *args: heard.append(args[4]))
+    addLoggerProxy(ctypes.byref(other))          # another user takes the slot
+    theirs = ctypes.c_void_p.from_address(slot).value
     fmu = F.bad_controller(_mk(tmp_path / "e"), "error")
     with pytest.raises(api.SimulationError, match=r"controller fault at t = 0\.05 s \(error_time = 0\.05 s\)"):
         api.simulate(None, overrides={"experiment.stop_time": 0.2}, controller_fmu=fmu, fmus=ours,
                      echo=lambda line: None)
-    assert ctypes.c_void_p.from_address(slot).value == before
+    ours_now = ctypes.c_void_p.from_address(slot).value
+    assert ours_now != theirs and ours_now == ctypes.cast(formatted_log._STATE["callback"], ctypes.c_void_p).value
+    before = formatted_log.dropped()
+    other.logger(None, b"someone", 0, b"info", b"a message nobody of ours routes")   # through the proxy
+    assert formatted_log.dropped() == before + 1 and heard == []

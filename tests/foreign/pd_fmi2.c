@@ -7,12 +7,19 @@
 #include "fmi2Functions.h"
 #include "pd_core.h"
 
+/* the FMI 2.0 Co-Simulation states this FMU checks its calls against, as strict FMUs do */
+enum { ST_INSTANTIATED, ST_INITIALISING, ST_STEPPING, ST_TERMINATED, ST_ERROR };
+
 typedef struct {
     Pd pd;
     char name[128];
     fmi2CallbackFunctions cb;
     int logging;
+    int state;
 } Instance;
+
+#define ILLEGAL(i, f) do { logf2((i), fmi2Error, "logStatusError", f ": Illegal call sequence.", 0.0, 0.0); \
+                           return fmi2Error; } while (0)
 
 static void logf2(Instance *c, fmi2Status status, const char *category, const char *fmt, double a, double b) {
     char msg[256];
@@ -53,10 +60,17 @@ fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean tolDef, fmi2Real tol
     return fmi2OK;
 }
 
-fmi2Status fmi2EnterInitializationMode(fmi2Component c) { (void)c; return fmi2OK; }
+fmi2Status fmi2EnterInitializationMode(fmi2Component c) {
+    Instance *i = (Instance *)c;
+    if (i->state != ST_INSTANTIATED) ILLEGAL(i, "fmi2EnterInitializationMode");
+    i->state = ST_INITIALISING;
+    return fmi2OK;
+}
 
 fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
     Instance *i = (Instance *)c;
+    if (i->state != ST_INITIALISING) ILLEGAL(i, "fmi2ExitInitializationMode");
+    i->state = ST_STEPPING;
     if (!(i->pd.Ts > 0.0)) {
         logf2(i, fmi2Error, "error", "Ts = %g s: the sample period must be > 0", i->pd.Ts, 0.0);
         return fmi2Error;
@@ -64,10 +78,17 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
     return fmi2OK;
 }
 
-fmi2Status fmi2Terminate(fmi2Component c) { (void)c; return fmi2OK; }
+fmi2Status fmi2Terminate(fmi2Component c) {
+    Instance *i = (Instance *)c;
+    if (i->state != ST_STEPPING) ILLEGAL(i, "fmi2Terminate");
+    i->state = ST_TERMINATED;
+    if (i->logging) logf2(i, fmi2OK, "logStatusOK", "terminated at t = %g s", i->pd.time, 0.0);
+    return fmi2OK;
+}
 
 fmi2Status fmi2Reset(fmi2Component c) {
     pd_defaults(&((Instance *)c)->pd);
+    ((Instance *)c)->state = ST_INSTANTIATED;
     return fmi2OK;
 }
 
@@ -149,11 +170,13 @@ fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t 
 fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noSetPrior) {
     Instance *i = (Instance *)c;
     (void)noSetPrior;
+    if (i->state != ST_STEPPING) ILLEGAL(i, "fmi2DoStep");
 #if PD_FAULT == 1
     if (t >= i->pd.fault_time) pd_crash();
 #elif PD_FAULT == 2
     if (t >= i->pd.fault_time) {
         logf2(i, fmi2Error, "error", "controller fault at t = %g s (error_time = %g s)", t, i->pd.fault_time);
+        i->state = ST_ERROR;       /* from here on only fmi2Reset and fmi2FreeInstance are allowed */
         return fmi2Error;
     }
 #endif

@@ -28,6 +28,10 @@ _NAMES = runtime.REAL_OUTPUTS + model_exchange.DERIVATIVES + model_exchange.INDI
 _POS = {n: i for i, n in enumerate(_NAMES)}
 ME_ENTRY_POINTS = ("get_continuous_states", "set_continuous_states", "get_continuous_state_derivatives",
                    "get_nominals_of_continuous_states", "set_time", "get_event_indicators", "update_discrete_states")
+# the flags of fmi3UpdateDiscreteStates that the plant answers false, under the names pythonfmu3 0.3.4's binary
+# reads (PySlaveInstance.cpp) and those of its result dataclass
+FALSE_FLAGS = ("discreteStatesNeedUpdate", "discreteStateNeedsUpdate", "terminateSimulation",
+               "nominalContinuousStatesChanged", "nominalsOfContinuousStatesChanged", "nextEventTimeDefined")
 
 
 class ScaraPlantME(fmu.ScaraPlant):
@@ -118,10 +122,22 @@ class ScaraPlantME(fmu.ScaraPlant):
         return list(model_exchange.indicators(cast(integrator.ArmIntegrator, self.arm), self.x, *self._u()))
 
     def update_discrete_states(self) -> Any:
+        """The event: the state after it and every flag of fmi3UpdateDiscreteStates, all false but
+        ``valuesOfContinuousStatesChanged`` (the plant has no discrete states to iterate, no time events).
+
+        pythonfmu3 0.3.4's binary copies a flag from the result only when the result has an attribute of
+        that name, and two of the names it reads are not those of its dataclass
+        (``discreteStatesNeedUpdate``, ``nominalContinuousStatesChanged``; the dataclass has
+        ``discreteStateNeedsUpdate``, ``nominalsOfContinuousStatesChanged``).  A flag it cannot find keeps
+        what the importer put there, and an importer that sets discreteStatesNeedUpdate = true before the
+        call (fmusim, the standard's pseudo-code) would iterate forever: every name is set here."""
         from pythonfmu3.modelexchange import Fmi3UpdateDiscreteStatesResult
 
         self.x, changed = model_exchange.event(cast(integrator.ArmIntegrator, self.arm), self.x, *self._u())
-        return Fmi3UpdateDiscreteStatesResult(valuesOfContinuousStatesChanged=changed)
+        result = Fmi3UpdateDiscreteStatesResult(valuesOfContinuousStatesChanged=changed)
+        for name in FALSE_FLAGS:
+            setattr(result, name, False)
+        return result
 
     def get_nominals_of_continuous_states(self, size: int) -> List[float]:
         return list(model_exchange.NOMINALS)

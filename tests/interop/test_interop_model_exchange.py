@@ -12,11 +12,15 @@
 * our own loop (``run --engine model-exchange``, scipy's DOP853 between the communication points)
   equals the Co-Simulation loop within n x (atol + rtol |x|), n the number of communication steps,
   and keeps the thesis' five outcomes; Jacobi, substeps, a disturbance and Coulomb friction too;
+* a strict host's event iteration (every flag of fmi3UpdateDiscreteStates true before the call, as
+  fmusim and the standard's pseudo-code): every flag comes back as the plant answers it, and the
+  iteration ends;
 * the Euler integrator and a fractional delay are refused with one line, nothing written.
 """
 from __future__ import annotations
 
 import zipfile
+from ctypes import byref
 from pathlib import Path
 
 import fmpy
@@ -167,6 +171,59 @@ def test_the_arm_sticks_and_breaks_away_as_in_the_cosimulation_plant(me_dir, fmu
         stuck_me = np.interp(cs["time"], out["time"][keep], out[rate][keep]) == 0.0
         assert stuck_cs.any() and not stuck_cs[cs["time"] > 2.05].any()          # stuck, then free
         assert np.array_equal(stuck_me, stuck_cs), rate
+
+
+# -- a strict host's event iteration ---------------------------------------------------------------
+
+FLAGS = ("discreteStatesNeedUpdate", "terminateSimulation", "nominalsOfContinuousStatesChanged",
+         "valuesOfContinuousStatesChanged", "nextEventTimeDefined")
+
+
+def _event_iteration(fmu, limit: int = 100):
+    """The standard's event iteration, stricter: every flag set TRUE (and nextEventTime -1) before each call
+    of the binary's fmi3UpdateDiscreteStates; (the calls it took, the flags of the last call).  A plant that
+    never writes discreteStatesNeedUpdate = false fails after ``limit`` calls."""
+    from fmpy.fmi3 import fmi3Boolean, fmi3Float64
+
+    for n in range(1, limit + 1):
+        flags = [fmi3Boolean(True) for _ in FLAGS]
+        next_time = fmi3Float64(-1.0)
+        fmu.fmi3UpdateDiscreteStates(fmu.component, *(byref(f) for f in flags), byref(next_time))
+        if not flags[0].value:
+            return n, dict(zip(FLAGS, (bool(f.value) for f in flags)))
+    pytest.fail(f"discreteStatesNeedUpdate still true after {limit} calls of fmi3UpdateDiscreteStates")
+
+
+def test_a_strict_hosts_event_iteration_ends(me_dir, tmp_path):
+    """At the initial event (both joints sliding: nothing changes) and at a joint whose rate reached zero
+    (qd1 = 1e-12 rad/s: set to exactly 0 and stuck, torque 0.5 N.m < fc1), the plant answers every flag;
+    the host had put true in all of them."""
+    from fmpy.fmi3 import FMU3Model, fmi3Float64
+
+    path = me_dir / "ScaraPlant.fmu"
+    md = _md(path)
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    fmu = FMU3Model(guid=md.instantiationToken, unzipDirectory=fmpy.extract(str(path), str(tmp_path / "x")),
+                    modelIdentifier=md.modelExchange.modelIdentifier, instanceName="strict")
+    fmu.instantiate()          # freed only at the end: a failed call may have been fmi3Fatal
+    values = {**STICK, "tau1": 0.5, "tau2": 0.2}
+    fmu.setFloat64([vr[n] for n in values], list(values.values()))
+    fmu.enterInitializationMode()
+    fmu.exitInitializationMode()
+    calls, flags = _event_iteration(fmu)
+    assert calls == 1 and not any(flags.values()), flags
+    fmu.enterContinuousTimeMode()
+    fmu.setTime(0.5)
+    fmu.setContinuousStates((fmi3Float64 * 4)(0.3, -0.2, 1e-12, -0.5), 4)
+    fmu.enterEventMode()
+    calls, flags = _event_iteration(fmu)
+    assert calls == 1 and flags == {**dict.fromkeys(FLAGS, False), "valuesOfContinuousStatesChanged": True}
+    x = (fmi3Float64 * 4)()
+    fmu.getContinuousStates(x, 4)
+    assert list(x) == [0.3, -0.2, 0.0, -0.5]
+    fmu.enterContinuousTimeMode()
+    fmu.terminate()
+    fmu.freeInstance()
 
 
 # -- our loop: run --engine model-exchange -----------------------------------------------------------

@@ -5,7 +5,9 @@
 (never into the project's fmus/).  ``need_libcosim`` skips a test when
 libcosimpy cannot be used on this machine (it is an optional dependency,
 ``pip install .[interop]``); ``c_host`` compiles tests/interop/c_host.c and
-skips only when gcc is missing.
+skips only when gcc is missing; ``fmusim`` (once per test session) finds or
+builds the Reference FMUs' simulator (fmusim_host.py) and skips, saying where it
+looked or why it could not be built, when it cannot be had.
 """
 from __future__ import annotations
 
@@ -20,7 +22,8 @@ HERE = Path(__file__).resolve().parent
 if str(HERE) not in sys.path:
     sys.path.insert(0, str(HERE))
 
-import interop_helpers  # noqa: E402  (from HERE, put on sys.path just above)
+import fmusim_host  # noqa: E402  (from HERE, put on sys.path just above)
+import interop_helpers  # noqa: E402
 
 
 @pytest.fixture(scope="module")
@@ -50,3 +53,13 @@ def c_host(tmp_path_factory) -> Path:
     if interop_helpers.gcc() is None:
         pytest.skip("gcc is not installed: the plain C FMI host cannot be compiled")
     return interop_helpers.compile_c_host(tmp_path_factory.mktemp("c_host"))
+
+
+@pytest.fixture(scope="session")
+def fmusim() -> "fmusim_host.Fmusim":
+    """fmusim, found or built once per session (under a lock: xdist workers build it once); skipped with
+    the reason when it cannot be had."""
+    try:
+        return fmusim_host.find()
+    except fmusim_host.Unavailable as exc:
+        pytest.skip(str(exc))

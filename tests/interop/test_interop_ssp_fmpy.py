@@ -1,7 +1,8 @@
 """fmpy's own SSP simulator (fmpy.ssp.simulation.simulate_ssp) on the exported package.
 
 It equals our delay-mode run (and libcosim) to 1e-9 over 20 s when it gets
-``scara_cosim.ssp_parameter_set``; without it the scenario's values are ignored
+``scara_cosim.ssp_parameter_set`` (and over 1000 s, where its summed time is
+more than 1e-9 Ts off the sample instants); without it the scenario's values are ignored
 (which the test must be able to see: lambda = 7.5 instead of the default 5).
 fmpy's row labelled t holds the values after the step from t: it is compared
 with our row at t + h.
@@ -113,6 +114,34 @@ def test_libcosim_runs_the_same_package(exported, fmu_dir, need_libcosim):
     d, where = _diff(res, np.array(rows))
     print(f"fmpy simulate_ssp vs libcosim, 20 s: max |diff| = {d:.3g} ({where})")
     assert d <= TOL, (d, where)
+
+
+# Ts = 0.1 s (a design whose delay-mode loop converges: analyze, zoh_delay): 1000 s in 10^4 steps
+LONG = ["experiment.stop_time=1000.0", "controller.Ts=0.1", "controller.lambda=1.0", "controller.alpha=0.3",
+        "controller.phi=0.2", "controller.gamma=0.02"]
+
+
+def test_simulate_ssp_sums_its_time_for_1000_s(fmu_dir, tmp_path):
+    """fmpy sums its time (t += h): at Ts = 0.1 s the sum is more than 1e-9 Ts off k Ts from step 7415
+    (741.5 s) on, where the controller used to refuse the step as crossing the instant (at Ts = 0.01 s:
+    9169 steps, 91.69 s).  It takes such a point as the instant now: 1000 s run, and every row equals
+    our delay-mode run to TOL, as over 20 s.  The law's samples depend on k, not on the host's t, so
+    the summed times enter only through the plant's rounding of [t, t + h] (measured 7e-11 N.m)."""
+    sc = scenario.load("thesis-fig13", LONG)
+    path = ssp.export(sc, tmp_path / "long.ssp", default_paths(fmu_dir))
+    res = _fmpy(path, sc, ssp_fmpy.ssp_parameter_set(path))
+    assert len(res) >= 10_000 and abs(res["time"][9_999] - 999.9) < 1e-9         # all 1000 s
+    drift = np.abs(res["time"] - np.arange(len(res)) * sc.Ts).max()
+    assert 1e-9 * sc.Ts < drift < 1e-7 * sc.Ts                   # past the old tolerance, and rounding only
+    ref = ours(fmu_dir, scenario.load("thesis-fig13", LONG + ["controller.computation_delay=true"]),
+               "gauss-seidel")
+    d, where = _diff(res, ref)
+    print(f"fmpy simulate_ssp vs our delay-mode run, 1000 s (drift {drift / sc.Ts:.3g} Ts): "
+          f"max |diff| = {d:.3g} ({where})")
+    assert d <= TOL, (d, where)
+    # the tracking loop it is: on the reference to a few hundredths of a rad at the end, torques not zero
+    assert np.abs(res["controller.e1"][-200:]).max() < 0.05
+    assert np.abs(res["controller.tau1"]).max() > 1.0
 
 
 def test_initial_state_problem_names_the_values():

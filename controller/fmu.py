@@ -266,16 +266,17 @@ class DsmcController(Fmi2Slave):
             self.t = t_end
             self._sets_on_arrival = state.input_sets
             # _arrived(), written out: a sample instant now (k_next Ts is k Ts of the new k)? feedthrough there?
-            # Within the floor tol: at it; beyond the cap: not; between them time_tolerance decides.
+            # Beyond the cap: not at it (a substep: one comparison); within the floor tol: at it; between
+            # them time_tolerance decides.
             miss = abs(t_end - t_next)
-            at_next = miss <= tol or (miss <= self._cap and miss <= time_tolerance(t_end, self.t0, step_size, Ts))
+            at_next = miss <= self._cap and (miss <= tol or miss <= time_tolerance(t_end, self.t0, step_size, Ts))
             if self._delay:
                 self._at = at_next
                 self._live = False
                 if self.pending is not None:
                     miss = abs(t_end - self.t_switch)
-                    if miss <= tol or (miss <= self._cap
-                                       and miss <= time_tolerance(t_end, self.t0, step_size, Ts)):
+                    if miss <= self._cap and (miss <= tol
+                                              or miss <= time_tolerance(t_end, self.t0, step_size, Ts)):
                         self.held, self.pending = self.pending, None
             else:                       # no delay: never a pending sample
                 self._at = self._live = at_next

@@ -31,34 +31,33 @@ When a time is "at" an instant (``time_tolerance``): a communication point t is
 the sample instant k Ts (or t_k + d Ts) when it lies within tol(t) of it, and a
 step crosses the instant only when it ends more than tol(t) beyond it; the same
 tol(t) decides the three questions, and a doStep time that differs from the
-controller's own time by no more (or by at most 1e-9 max(Ts, |t|), as always)
-is the same time.  A host that computes its
-points from indices (t = n h: our master, libcosim) lands within a few ulps of
-k Ts.  A host that sums its steps (t += h: fmpy's simulate_ssp) drifts: each
-addition rounds by at most half an ulp of its result, at most u |t| with
-u = eps / 2 = 2^-53, so n summed steps from t0 are off n h by at most
-n u max(|t|, |t0|); the host's h is off Ts / M by at most u h (n h then by
-u |t - t0|), and the controller's k Ts and (k + d) Ts are rounded by at most
-u |t| and 2 u |t|.  In all at most (n / 2 + 2) eps max(|t|, |t0|).  The
-controller takes
+controller's own time by no more (or by at most 1e-9 max(Ts, |t|), as always) is
+the same time.  A host that computes its points from indices (t = n h: our
+master, libcosim) lands within a few ulps of k Ts.  A host that sums its steps
+(t += h: fmpy's simulate_ssp) drifts: each addition rounds by at most half an
+ulp of its result, at most u |t| with u = eps / 2 = 2^-53, so n summed steps
+from t0 are off n h by at most n u max(|t|, |t0|); the host's h is off Ts / M by
+at most u h (n h then by u |t - t0|), and the controller's k Ts and (k + d) Ts
+are rounded by at most u |t| and 2 u |t|.  In all at most
+(n / 2 + 2) eps max(|t|, |t0|).  The controller takes
 
     tol(t) = max(1e-9 Ts, min(1e-4 min(h, Ts), (n + 3) eps max(|t|, |t0|))),  n = |t - t0| / h,
 
 with h the step that ends at t: twice the bound, because n is estimated from one
 step (a host that alternates steps of d Ts and (1 - d) Ts takes up to twice as
 many).  Measured (t += Ts / M from 0 over 1000 s; Ts from 1 ms to 0.2 s, M 1 to
-10, with and without t_k + d Ts) the drift is at most 0.15 (n eps |t|), a sixth
+10, with and without t_k + d Ts) the drift is at most 0.15 (n eps |t|), and 0.17
 of tol(t) or less.  The floor 1e-9 Ts is the tolerance of an index-timed host:
 below about 2100 sqrt(M) steps from 0 the grown term is under it, and later an
-index-timed host still gets every decision as before unless it makes two
-points within tol(t) of each other (a delay_fraction within tol(t) / Ts of 0, 1
-or a substep i / m).  The cap keeps tol(t) at most 1e-4 of the step
-the host takes (and of Ts), so far below any step it makes (the finest
-fixed-step export grid, Ts / 1000, gets at most 1e-7 Ts), and a step that
-overshoots an instant by more is refused however late it comes.  A summing host
-runs while its drift stays under the cap: about 2.5 million summed steps
-(Ts = 0.01 s stepped once a sample: about 24000 s; Ts = 1 ms: about 2700 s);
-beyond that it must compute its times from indices.
+index-timed host still gets every decision as before unless it makes two points
+within tol(t) of each other (a delay_fraction within tol(t) / Ts of 0, 1 or a
+substep i / m).  The cap keeps tol(t) at most 1e-4 of the step the host takes
+(and of Ts), so far below any step it makes (the finest fixed-step export grid,
+Ts / 1000, gets at most 1e-7 Ts), and a step that overshoots an instant by more
+is refused however late it comes.  A summing host runs while its drift stays
+under the cap: about 2.5 million summed steps (Ts = 0.01 s stepped once a
+sample: about 24000 s; Ts = 1 ms: about 2700 s); beyond that it must compute its
+times from indices.
 """
 from __future__ import annotations
 

@@ -1,144 +1,184 @@
-"""One scenario co-simulated by a chosen engine: the FMU folder, the master, the result folder.
+"""A system co-simulated by a chosen engine: its FMUs, the master of the engine, the result folder.
 
-Engines (``ENGINES``):
+Engines (``ENGINES``), each for every system:
 
-* ``"fmpy"``: this project's master (``cosim/master.py``, over fmpy), Gauss-Seidel
-  or Jacobi as the scenario says;
-* ``"libcosim"``: the Open Simulation Platform's fixed-step master through the
-  exported SSP package (``interop/libcosim_engine.py``; Jacobi-style, so the
-  result folder records ``master.algorithm = "jacobi"``);
-* ``"model-exchange"``: the plant as an FMI 3.0 Model Exchange FMU integrated by the
-  master's own solver between the communication points (``cosim/me_master.py``).
+* ``"fmpy"``: this project's master (cosim/master.py), Gauss-Seidel or Jacobi as the system says;
+* ``"model-exchange"``: the same master with our plant as the FMI 3.0 Model Exchange FMU, integrated by
+  the master's solver between the communication points (cosim/me_component.py);
+* ``"libcosim"``: the Open Simulation Platform's fixed-step master through the system's SSP package
+  (interop/libcosim_engine.py; Jacobi-style, so the result folder records ``master.algorithm = "jacobi"``).
 
-Both write the same result folder through ``cosim/runner.py``.  A new engine is
-a master class with ``run(sc, sink, progress) -> RunInfo``, ``guids`` and
-``close()``, and one branch here.
+A ``Session`` holds one engine's master for many runs of systems of the same components (a sweep, a
+study): ``session.simulate(system, folder)`` for each.  ``simulate`` is one run.  Every run writes the
+same result folder through cosim/runner.py.  A new engine is a master class with ``run(system, sink,
+progress) -> RunInfo``, ``guids`` and ``close()``, and one branch in ``Session``.
 """
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Callable, Dict, List, Optional
+from typing import TYPE_CHECKING, Any, Callable, Dict, List, Optional, Tuple, Union
 
 if TYPE_CHECKING:    # the modules themselves are imported when a run starts: the CLI's --help stays fast
     from scara_cosim.cosim.columns import ColumnStore
     from scara_cosim.cosim.scenario import Scenario
+    from scara_cosim.system.model import System
 
 ENGINES = ("fmpy", "libcosim", "model-exchange")
+Echo = Callable[[str], None]
 
 
-def _simulate_foreign(sc: "Scenario", folder: Optional[Path], engine: str, fmu_dir: Optional[Path],
-                      echo: Callable[[str], None], progress_bar: bool, quiet: bool,
-                      store: Optional["ColumnStore"]) -> Dict[str, Any]:
-    """``simulate`` of a loop with a foreign FMU: cosim/foreign_master.py, or libcosim through the
-    loop's SSP package (interop/libcosim_foreign.py)."""
-    from scara_cosim.cosim import foreign_master, runner
+def system_of(sc: Union["Scenario", "System"]) -> "System":
+    """The system a scenario describes (a System as it is)."""
+    from scara_cosim.system.model import System
+    if isinstance(sc, System):
+        return sc
+    from scara_cosim.system.from_scenario import from_scenario
+    return from_scenario(sc)
+
+
+def check(engine: str, sc: Union["Scenario", "System"]) -> None:
+    """UserError when ``engine`` cannot run the system here, before anything is written."""
     from scara_cosim.errors import UserError
-
-    created = _missing_folders(folder) if folder is not None else []
-    if folder is not None:
-        runner.prepare_folder(folder)
-    try:          # the FMUs opened (and refused in one line) before any warning or note is said
-        paths = foreign_master.fmu_paths(sc, fmu_dir, quiet)
-        if engine == "libcosim":
-            from scara_cosim.interop import libcosim_foreign
-            lc = libcosim_foreign.ForeignLibcosimMaster(paths, echo)
-        else:
-            master = foreign_master.ForeignMaster(paths, echo=echo)
-    except BaseException:
-        _remove_empty(created)
-        raise
-    for w in sc.warnings:
-        echo(f"warning: {w}")
-    for n in sc.notes:
-        echo(f"note: {n}")
-    if engine == "libcosim":
-        try:
-            return libcosim_foreign.simulate(sc, folder, paths, echo, progress_bar=progress_bar, store=store,
-                                             master=lc)
-        except UserError:          # refused before the run: no empty folder left
-            _remove_empty(created)
-            raise
-    with master:
-        return runner.simulate(sc, folder, master, progress_bar=progress_bar, store=store)
-
-
-def check(engine: str, sc: "Scenario") -> None:
-    """UserError when ``engine`` cannot run ``sc`` here, before anything is written."""
     if engine not in ENGINES:
-        from scara_cosim.errors import UserError
         raise UserError(f"engine {engine!r} is not one of {', '.join(ENGINES)}")
+    system = system_of(sc)
     if engine == "libcosim":
         from scara_cosim.interop import libcosim_engine
-        libcosim_engine.check(sc)
-        if sc.is_foreign:
-            from scara_cosim.interop import libcosim_foreign
-            libcosim_foreign.check(sc)
+        libcosim_engine.check(system)
     if engine == "model-exchange":
-        if sc.is_foreign:
-            from scara_cosim.errors import UserError
-            raise UserError("engine 'model-exchange' runs our own two FMUs (the plant as Model Exchange); a loop "
-                            "with a foreign FMU runs with the engine fmpy or libcosim")
-        from scara_cosim.cosim import me_master
-        me_master.check(sc)
-
-
-def simulate(sc: "Scenario", folder: Optional[Path], engine: str = "fmpy", fmu_dir: Optional[Path] = None,
-             echo: Callable[[str], None] = lambda line: None, progress_bar: bool = False,
-             quiet: bool = True, store: Optional["ColumnStore"] = None) -> Dict[str, Any]:
-    """Co-simulate ``sc`` with ``engine``; write the result folder (None: nothing); return the summary.
-
-    ``store``: every row also kept in memory (the API's ``Result.data``).
-
-    ``fmu_dir``: the FMUs (default: ``build.ensure_fmus``, built when missing or stale, saying so
-    on stderr unless ``quiet``); ``echo`` gets the scenario's warnings and the FMUs' messages.
-    Bad input is refused (UserError) before anything is written, and FMUs that cannot be used
-    leave no empty result folder behind."""
-    from scara_cosim.cosim import runner
-    from scara_cosim.cosim.master import Master
-    from scara_cosim.errors import UserError
-    from scara_cosim.fmutools import build
-    from scara_cosim.fmutools.fmu_files import default_paths
-
-    check(engine, sc)
-    if sc.is_foreign:
-        return _simulate_foreign(sc, folder, engine, fmu_dir, echo, progress_bar, quiet, store)
-    created = _missing_folders(folder) if folder is not None else []
-    if folder is not None:
-        runner.prepare_folder(folder)
-    for w in sc.warnings:
-        echo(f"warning: {w}")
-    try:
-        master: Any = None
-        if engine == "model-exchange":
-            from scara_cosim.cosim import me_master
-            master = me_master.open_master(fmu_dir, quiet, echo, sc.disturbance is not None)
-        else:
-            paths = default_paths(build.ensure_fmus(fmu_dir, quiet))
-            dist = paths["TorqueDisturbance"] if sc.disturbance is not None else None
-            master = (Master(paths["ScaraPlant"], paths["DsmcController"], echo=echo, disturbance_fmu=dist)
-                      if engine == "fmpy" else None)
-    except BaseException:
-        _remove_empty(created)
-        raise
-    if master is None:
-        from scara_cosim.interop import libcosim_engine
+        plant = system.by_role("plant")
+        if plant is None or not plant.ours:
+            raise UserError("engine 'model-exchange' integrates our plant as a Model Exchange FMU; this system's "
+                            "plant is " + ("another tool's FMU" if plant is not None else "missing")
+                            + ": run it with the engine fmpy or libcosim")
+        from scara_cosim.plant import model_exchange
+        why = model_exchange.refusal(plant.values)
+        if why is not None:
+            raise UserError(f"engine 'model-exchange': {why}")
         try:
-            return libcosim_engine.simulate(sc, folder, paths["ScaraPlant"], paths["DsmcController"], echo,
-                                            progress_bar=progress_bar, disturbance_fmu=paths["TorqueDisturbance"],
-                                            store=store)
-        except UserError:          # refused before the run (e.g. FMI 3.0 FMUs): no empty folder left
-            _remove_empty(created)
-            raise
-    with master:
-        return runner.simulate(sc, folder, master, progress_bar=progress_bar, store=store)
+            import scipy.integrate  # noqa: F401
+        except ImportError:
+            raise UserError("engine 'model-exchange' integrates the plant with scipy, which is not installed: "
+                            "pip install 'scara-cosim[model-exchange]' (or pip install scipy)") from None
 
 
-def ran(engine: str, sc: "Scenario") -> "Scenario":
+def ran(engine: str, sc: Any) -> Any:
     """The scenario as ``engine`` runs it (and scenario.toml records it): libcosim's is Jacobi-style."""
     if engine == "libcosim":
         from scara_cosim.interop import libcosim_engine
         return libcosim_engine.as_jacobi(sc)
     return sc
+
+
+class Session:
+    """One engine's master for many runs of systems of the same components (instances reused, reset in
+    between).  ``fmus``: the folder of our models' FMUs (default: built when missing or stale; ``quiet``:
+    without saying so), or ``paths``: model name -> FMU file of each."""
+
+    def __init__(self, engine: str = "fmpy", fmus: Optional[Path] = None, echo: Echo = lambda line: None,
+                 quiet: bool = True, paths: Optional[Dict[str, Path]] = None):
+        self.engine, self.fmus, self.echo, self.quiet = engine, fmus, echo, quiet
+        self.master: Any = None
+        self._key: Optional[Tuple] = None
+        self._paths: Optional[Dict[str, Path]] = dict(paths) if paths is not None else None
+
+    def our_fmus(self) -> Dict[str, Path]:
+        """Our models' FMU files for this engine (built when missing or stale)."""
+        if self._paths is None:
+            from scara_cosim.errors import UserError
+            from scara_cosim.fmutools import build
+            from scara_cosim.fmutools.fmu_files import default_paths
+            try:
+                if self.engine == "model-exchange":
+                    from scara_cosim.fmutools import build_me
+                    folder = build_me.ensure_fmus(self.fmus, self.quiet)
+                else:
+                    folder = build.ensure_fmus(self.fmus, self.quiet)
+            except build.BuildError as exc:
+                raise UserError(str(exc)) from None
+            self._paths = default_paths(folder)
+        return self._paths
+
+    def prepare(self, sc: Union["Scenario", "System"]) -> "System":
+        """The system as this engine runs it: our models' FMU files filled in, the plant as Model Exchange
+        (engine model-exchange), Jacobi on libcosim's fixed grid (engine libcosim)."""
+        system = system_of(sc)
+        check(self.engine, system)
+        if any(c.fmu is None for c in system.components):
+            system = system.with_fmus(self.our_fmus())
+        if self.engine == "model-exchange":
+            system = replace(system, components=tuple(replace(c, interface="me") if c.role == "plant" else c
+                                                      for c in system.components))
+        if self.engine == "libcosim":
+            from scara_cosim.interop import libcosim_engine
+            system = libcosim_engine.as_run(system, self.echo)
+        return system
+
+    def _open(self, system: "System") -> Any:
+        key = tuple((c.name, str(c.fmu), c.interface) for c in system.components)
+        if self.master is not None and key != self._key:
+            self.master.close()
+            self.master = None
+        if self.master is None:
+            if self.engine == "libcosim":
+                from scara_cosim.interop import libcosim_engine
+                self.master = libcosim_engine.LibcosimMaster(system, echo=self.echo)
+            else:
+                from scara_cosim.cosim.master import Master
+                self.master = Master(system, echo=self.echo)
+            self._key = key
+        return self.master
+
+    def simulate(self, sc: Union["Scenario", "System"], folder: Optional[Path], progress_bar: bool = False,
+                 store: Optional["ColumnStore"] = None, prepared: bool = False) -> Dict[str, Any]:
+        """Co-simulate one system; write the result folder (None: nothing); return the summary."""
+        from scara_cosim.cosim import runner
+        system = sc if prepared else self.prepare(sc)
+        return runner.simulate(system, folder, self._open(system), progress_bar=progress_bar, store=store)
+
+    def close(self) -> None:
+        """Terminate and free the instances."""
+        if self.master is not None:
+            self.master.close()
+            self.master = None
+
+    def __enter__(self) -> "Session":
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        self.close()
+
+
+def simulate(sc: Union["Scenario", "System"], folder: Optional[Path], engine: str = "fmpy",
+             fmus: Optional[Path] = None, echo: Echo = lambda line: None, progress_bar: bool = False,
+             quiet: bool = True, store: Optional["ColumnStore"] = None) -> Dict[str, Any]:
+    """Co-simulate one system (or the scenario's) with ``engine``; write the result folder (None: nothing);
+    return the summary.
+
+    ``store``: every row also kept in memory (the API's ``Result.data``).  ``fmus``: our models' FMUs
+    (default: built when missing or stale, saying so on stderr unless ``quiet``); ``echo`` gets the
+    system's warnings and notes and the FMUs' messages.  Bad input is refused (UserError) before
+    anything is written, and FMUs that cannot be used leave no empty result folder behind."""
+    from scara_cosim.cosim import runner
+
+    created = _missing_folders(folder) if folder is not None else []
+    session = Session(engine, fmus, echo, quiet)
+    try:
+        system = session.prepare(sc)
+        if folder is not None:
+            runner.prepare_folder(folder)
+        session._open(system)            # the FMUs opened (and refused in one line) before any warning is said
+    except BaseException:
+        session.close()
+        _remove_empty(created)
+        raise
+    for w in system.warnings:
+        echo(f"warning: {w}")
+    for n in system.notes:
+        echo(f"note: {n}")
+    with session:
+        return session.simulate(system, folder, progress_bar=progress_bar, store=store, prepared=True)
 
 
 def _missing_folders(folder: Path) -> List[Path]:

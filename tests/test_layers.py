@@ -18,6 +18,7 @@ FLOORS: Tuple[Tuple[str, ...], ...] = (
     ("plant", "disturbance"),
     ("controller",),
     ("fmutools",),
+    ("system",),
     ("cosim",),
     ("interop", "analysis"),
     ("engines", "plots"),

@@ -145,7 +145,7 @@ def simulate(scenario: ScenarioLike = None, *, overrides: Overrides = None, out:
     if sc.fmu_dir is not None and fmus is not None:
         raise ScenarioError(f"fmus={os.fspath(fmus)!r}: the SSP package {sc.source} brings its own FMUs")
     summary = engines.simulate(sc, folder, engine, Path(sc.fmu_dir) if sc.fmu_dir else None if fmus is None
-                               else Path(fmus), _echo(echo),
+                               else Path(fmus), echo=_echo(echo),
                                progress_bar=progress, quiet=not progress, store=store)
     if stop_rule is not None:
         summary["adaptive_stop"] = stop_rule
@@ -156,10 +156,7 @@ def simulate(scenario: ScenarioLike = None, *, overrides: Overrides = None, out:
         from scara_cosim.plots import run_figures
         figures = run_figures.plot_folder(folder)
     ran = engines.ran(engine, sc)
-    unit_table = results.units()
-    if sc.is_foreign:
-        from scara_cosim.cosim import foreign_results
-        unit_table = foreign_results.units(sc)
+    unit_table = results.units(engines.system_of(sc))
     res = Result(ran, results.as_json(summary), unit_table, folder,
                  store.columns() if store is not None else None, figures, raw_summary=summary)
     if summary["stop_reason"] == "fmu_error":
@@ -193,13 +190,12 @@ def _adaptive(sc: Scenario, adaptive_stop: bool, max_stop_time: Optional[float],
 
 
 def _store(sc: Scenario) -> Any:
+    from scara_cosim import engines
+    from scara_cosim.cosim import runner
     from scara_cosim.cosim.columns import ColumnStore
-    from scara_cosim.cosim.master import COLUMNS as OURS
-    COLUMNS: Tuple[str, ...] = OURS
-    if sc.is_foreign:
-        from scara_cosim.cosim import foreign_results
-        COLUMNS = tuple(foreign_results.column_names(sc))
-    rows = scenarios.expected_rows(sc)
+    system = engines.system_of(sc)
+    COLUMNS = ("time",) + tuple(c.name for c in system.columns)
+    rows = runner.rows(system)
     try:
         return ColumnStore(COLUMNS, rows)
     except MemoryError:

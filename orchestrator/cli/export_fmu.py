@@ -52,31 +52,30 @@ def register(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from scara_cosim import engines
     from scara_cosim.fmutools import build_fmi3
     from scara_cosim.fmutools.fmu_files import default_paths
     from scara_cosim.interop import container, ssp
 
     sc = scenario.load(args.scenario, args.sets, plant_fmu=args.plant_fmu, controller_fmu=args.controller_fmu)
+    system = engines.system_of(sc)
     out = container.check_target(args.out)
     echo = (lambda line: None) if args.quiet else (lambda line: print(line, file=sys.stderr))
-    ssp.fixed_substeps(sc)              # a fractional delay no fixed-step grid holds: refused before anything
-    for w in sc.warnings + container.warnings_for(sc):
+    ssp.fixed_substeps(system)          # a fractional delay no fixed-step grid holds: refused before anything
+    for w in system.warnings + container.warnings_for(system):
         echo(f"warning: {w}")
-    try:                                # FMI 3.0 nested unless --fmus says otherwise
-        fmu_dir = build_fmi3.ensure_fmus(args.fmus, args.quiet)
-    except UserError as exc:
-        raise UserError(f"{exc}; or nest FMI 2.0 FMUs with --fmus DIR (a host with logging on then crashes at "
-                        f"their first message)") from None
-    paths = default_paths(fmu_dir)
-    container.export(sc, out, paths)
-    for w in container.nesting_warnings(paths):
+    if any(c.fmu is None for c in system.components):
+        try:                            # FMI 3.0 nested unless --fmus says otherwise
+            fmu_dir = build_fmi3.ensure_fmus(args.fmus, args.quiet)
+        except UserError as exc:
+            raise UserError(f"{exc}; or nest FMI 2.0 FMUs with --fmus DIR (a host with logging on then crashes at "
+                            f"their first message)") from None
+        system = system.with_fmus(default_paths(fmu_dir))
+    container.export(system, out)
+    for w in container.nesting_warnings(system):
         echo(f"warning: {w}")
-    for role, info in sc.foreign.items():          # fmpy's container hands any FMI 2.0 FMU the short-lived table
-        if info.fmi_version.startswith("2."):
-            echo(f"warning: the {role} FMU {info.path.name} is FMI 2.0: fmpy's container hands a nested FMI 2.0 "
-                 f"FMU a callback table that does not outlive its instantiation, so a host with logging on may "
-                 f"crash at its first message if it keeps that table (pythonfmu FMUs do)")
     if not args.quiet:
-        print(f"wrote {out} (scenario {sc.name}: FMI 3.0 container of {', '.join(ssp.components(sc))}; fixed step "
-              f"{sc.Ts / ssp.fixed_substeps(sc)!r} s, stop_time = {sc.experiment['stop_time']!r} s)")
+        print(f"wrote {out} (scenario {system.name}: FMI 3.0 container of "
+              f"{', '.join(c.name for c in system.components)}; fixed step "
+              f"{system.period / ssp.fixed_substeps(system)!r} s, stop_time = {system.stop_time!r} s)")
     return 0

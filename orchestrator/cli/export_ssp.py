@@ -50,36 +50,40 @@ def register(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from scara_cosim import engines
     from scara_cosim.errors import UserError
     from scara_cosim.fmutools import build
     from scara_cosim.fmutools.fmu_files import default_paths
-    from scara_cosim.interop import ssp, ssp_fmpy
+    from scara_cosim.interop import libcosim_engine, ssp, ssp_fmpy
 
     sc = scenario.load(args.scenario, args.sets, plant_fmu=args.plant_fmu, controller_fmu=args.controller_fmu)
-    out = ssp.check_target(args.out if args.out is not None else Path(f"{sc.name}.ssp"))
+    system = engines.system_of(sc)
+    out = ssp.check_target(args.out if args.out is not None else Path(f"{system.name}.ssp"))
     echo = (lambda line: None) if args.quiet else (lambda line: print(line, file=sys.stderr))
-    ssp.fixed_substeps(sc)              # a fractional delay no fixed-step grid holds: refused before anything
-    for w in sc.warnings:
+    ssp.fixed_substeps(system)          # a fractional delay no fixed-step grid holds: refused before anything
+    for w in system.warnings:
         echo(f"warning: {w}")
     try:
-        ssp.timing(sc)
+        ssp.timing(system)
     except UserError as exc:
         echo(f"warning: libcosim will not run this package: {exc}")
-    from scara_cosim.interop import libcosim_foreign
-    enums = [f"{role}.{n}" for role, names in libcosim_foreign.enumerations(sc).items() for n in names]
+    enums = [f"{c}.{n}" for c, names in libcosim_engine.enumerations(system).items() for n in names]
     if enums:
         echo(f"warning: libcosim will not run this package: libcosim 0.11's SSP parser aborts on Enumeration "
              f"connectors ({', '.join(enums)}); 'scara-cosim run --engine libcosim' leaves them out")
-    why = None if "plant" in sc.foreign else ssp_fmpy.initial_state_problem(sc.plant)
+    plant = system.by_role("plant")
+    why = ssp_fmpy.initial_state_problem(plant.values) if plant is not None and plant.ours else None
     if why:
         echo(f"warning: {why}")
-    fmu_dir = build.ensure_fmus(args.fmus, args.quiet)
-    ssp.export(sc, out, default_paths(fmu_dir))
+    if any(c.fmu is None for c in system.components):
+        system = system.with_fmus(default_paths(build.ensure_fmus(args.fmus, args.quiet)))
+    ssp.export(system, out)
     if not args.quiet:
-        print(f"wrote {out} (scenario {sc.name}: components {', '.join(ssp.components(sc))}; "
-              f"Ts = {sc.Ts!r} s, stop_time = {sc.experiment['stop_time']!r} s)")
-        M = ssp.fixed_substeps(sc)
-        if M != sc.experiment["plant_substeps"]:
-            print(f"controller.delay_fraction = {sc.controller['delay_fraction']!r}: every FMU steps Ts / {M} = "
-                  f"{sc.Ts / M!r} s (fmpy's simulate_ssp: step_size={sc.Ts / M!r})")
+        print(f"wrote {out} (scenario {system.name}: components {', '.join(c.name for c in system.components)}; "
+              f"Ts = {system.period!r} s, stop_time = {system.stop_time!r} s)")
+        M = ssp.fixed_substeps(system)
+        if M != max(c.steps for c in system.components):
+            d = next(c.delay for c in system.components if 0.0 < c.delay < 1.0)
+            print(f"controller.delay_fraction = {d!r}: every FMU steps Ts / {M} = "
+                  f"{system.period / M!r} s (fmpy's simulate_ssp: step_size={system.period / M!r})")
     return 0

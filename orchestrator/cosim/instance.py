@@ -132,6 +132,10 @@ class _Slave:
         self.call(self.slave.exitInitializationMode)
         self.state = STEPPING
 
+    def get_integer(self, vr: int) -> int:
+        """The value of the Integer variable ``vr`` (FMI 3.0: Int32)."""
+        return int(self.call(self.slave.getInteger, [vr])[0])
+
     def failed(self, status: int) -> None:
         """A call of this instance returned ``status`` (2 discard, 3 error, 4 fatal): the state it is in now.
         A discarded step leaves it stepping (stepFailed, which may be terminated)."""

@@ -1,36 +1,19 @@
-"""The master algorithm: the plant and controller FMUs co-simulated with fmpy's FMU2Slave (FMI 3.0 FMUs
-through ``fmi3_slave.Fmu3Slave``, detected from the model description).
+"""The master: any system of Co-Simulation components (FMI 2.0 and 3.0, a Model Exchange one integrated
+behind the same calls), Gauss-Seidel or Jacobi, each component at its own rate, delays on the grid.
 
-One controller sample k covers [t_k, t_(k+1)), t_k = k Ts; the plant takes
-``plant_substeps`` communication steps of Ts / plant_substeps inside it.  Every
-communication point is computed from its index (n * h), never summed.
+``Master(system)`` opens and instantiates every component's FMU (so that an FMU that cannot be loaded is
+refused before anything is written); ``run(system, sink, progress)`` co-simulates a system of the same
+components (values, timing and algorithm may differ: a sweep reuses the instances, reset in between)
+and hands every communication point's row to ``sink(t, row)``, which returns False to stop.
 
-* Gauss-Seidel (default): at t_k, plant outputs -> controller inputs ->
-  controller outputs -> plant inputs, then step the plant (all substeps) and
-  the controller.  A direct-feedthrough controller's torque is applied at once.
-* Jacobi: at t_k, read every output of the last step, then set every input,
-  then step both.  The controller's outputs are read before it sees y(t_k).
+Initialisation, in the step order (for the arm: disturbance, plant, controller): fmi2SetupExperiment,
+the component's values, fmi2EnterInitializationMode, the inputs from components initialised before it,
+fmi2ExitInitializationMode, its outputs read.  Then the period's schedule (cosim/plan.py), as code
+(cosim/loop.py), over every period, and the final point at the stop time.
 
-The hot loop uses fmpy's fmi2GetReal/fmi2SetReal with preallocated ctypes
-arrays (the plant's first four outputs are the controller's inputs; the
-controller's first two outputs are the plant's torques: they share memory).
-
-A scenario with a ``[disturbance]`` section adds the TorqueDisturbance FMU: it
-steps with the plant (every communication point), and its outputs d1, d2 at t_n
-are set as the plant's tau_dist1, tau_dist2 before the plant steps from t_n.  It
-has no inputs, so Gauss-Seidel and Jacobi give the plant the same d(t_n).  The
-sink's ``u`` holds CTRL_OUT then DIST_OUT (zeros without a disturbance, whose
-plant inputs are then never set: the two FMUs run exactly as without it).
-
-An FMU call that fails (Discard, Error, Fatal) stops the run with the FMU's
-logged message and the time reached; such a run is never reported complete.
-
-Ctrl-C: while the FMUs are called, SIGINT only sets a flag (``deferred_interrupts``);
-the loop looks at it before every plant step and raises KeyboardInterrupt there,
-between FMU calls.  pythonfmu runs the FMUs' Python code in this interpreter, so a
-KeyboardInterrupt raised wherever the main thread happens to be lands, most of the
-time, inside an FMU call, where pythonfmu catches it and reports fmi2Fatal: the run
-ended as a failed co-simulation instead of an interrupted one.
+A failing call (status above warning) ends the run with one line naming the component, the call, the
+time and the component's last message; an instance that reported fmi2Fatal is never called again.
+Ctrl-C: between FMU calls only (cosim/interrupts.py).
 """
 from __future__ import annotations
 
@@ -40,39 +23,17 @@ import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import FunctionType
-from typing import Callable, Dict, List, Optional, cast
+from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
 
-from scara_cosim.controller import variables as controller_vars
-from scara_cosim.cosim import fractional
-from scara_cosim.cosim.instance import _ABANDONED as _ABANDONED, STEPPING, _Slave, fresh
-from scara_cosim.cosim.interrupts import (
-    _SIGINT,
-    deferred_interrupts as deferred_interrupts,
-    interrupt_pending as interrupt_pending,
-    note_sigint as note_sigint,
-)
-from scara_cosim.cosim.scenario import Scenario
-from scara_cosim.disturbance import variables as dist_vars
+from scara_cosim.cosim import formatted_log, loop as loop_mod, plan as plan_mod
+from scara_cosim.cosim.instance import STEPPING, _one_line, _Slave, fresh
+from scara_cosim.cosim.interrupts import _SIGINT, deferred_interrupts
 from scara_cosim.errors import UserError
 from scara_cosim.fmutools import gil_calls
-from scara_cosim.fmutools.fmu_files import FmuFile, default_paths, open_fmu
-from scara_cosim.plant import variables as plant_vars
+from scara_cosim.fmutools.fmu_files import FmuFile, open_fmu, open_foreign
+from scara_cosim.system.model import Component, System
 
-# what the master moves each step, in this order
-PLANT_OUT = ("q1", "q2", "qd1", "qd2", "qdd1", "qdd2", "E_kin", "E_pot", "E_total", "x_tip", "y_tip")
-CTRL_IN = ("q1", "q2", "qd1", "qd2")          # = PLANT_OUT[:4]
-CTRL_OUT = ("tau1", "tau2", "s1", "s2", "e1", "e2", "q1_d", "q2_d")
-PLANT_IN = ("tau1", "tau2")                    # = CTRL_OUT[:2]
-DIST_OUT = ("d1", "d2")                        # TorqueDisturbance outputs (0 without one)
-PLANT_DIST_IN = ("tau_dist1", "tau_dist2")     # the plant inputs they drive
-COLUMNS = ("time",) + PLANT_OUT + CTRL_OUT + DIST_OUT
-
-class FmuError(RuntimeError):
-    """An FMU call failed; the message holds the FMU's own log and the time reached."""
-
-    def __init__(self, message: str, time: float):
-        super().__init__(message)
-        self.time = time
+_STATUS = ["ok", "warning", "discard", "error", "fatal", "pending"]
 
 
 @dataclass
@@ -83,289 +44,259 @@ class RunInfo:
     stop_reason: str                  # "completed" | "stopped" (the sink asked) | "fmu_error"
     t_end: float                      # last communication point reached [s]
     message: str = ""
-    n_deriv: int = 0                  # plant derivative evaluations
+    n_deriv: int = 0                  # our plant's derivative evaluations (0 for another plant)
     log: List[str] = field(default_factory=list)
+    component: Optional[str] = None   # the failing component, call and status of an fmu_error
+    call: Optional[str] = None
+    status: Optional[str] = None
 
 
-def _checked(slave, name: str) -> Callable:
-    """fmpy's raw ctypes function ``name`` (no per-call logging wrapper), called with the GIL held
-    (fmutools/gil_calls.py); it returns the status, which the caller checks (``_failed`` above warning)."""
-    raw = getattr(slave, "_functions", {}).get(name)
-    if raw is None:                      # another fmpy layout: its own checked wrapper
-        return getattr(slave, name)
-    return gil_calls.holding_gil(raw)
+def open_file(c: Component) -> FmuFile:
+    """The FMU file of component ``c``, read and extracted (ours checked to be our model)."""
+    if c.fmu is None:
+        raise ValueError(f"component {c.name}: no FMU file (System.with_fmus fills in ours)")
+    if c.ours:
+        from scara_cosim.system import ours
+        return open_fmu(Path(c.fmu), c.info.model_name, ours.table(c.info.model_name).ROWS.keys(),
+                        model_exchange=c.interface == "me")
+    return open_foreign(Path(c.fmu), c.name)
 
 
-def _failed(name: str, status: int, who: Optional[_Slave] = None):
-    """Raise fmpy's FMICallException for a call of ``who`` that returned ``status`` (> fmi2Warning);
-    ``who`` is left in the state that status reports (``_Slave.failed``) and named by ``exc.who``."""
-    from fmpy.fmi1 import FMICallException
-    exc = FMICallException(function=name, status=status)
-    if who is not None:
-        exc.who = who                  # type: ignore[attr-defined]
-        who.failed(status)
-    raise exc
+def _raw(slave: Any, name: str) -> Callable:
+    """fmpy's raw ctypes function ``name`` of an instance, called with the GIL held (fmutools/gil_calls.py)."""
+    return gil_calls.holding_gil(slave._functions[name])
 
 
-def _array(n: int):
-    return (ctypes.c_double * n)()
-
-
-def _vrs(fmu: FmuFile, names) -> ctypes.Array:
-    return (ctypes.c_uint * len(names))(*(fmu.vr(n) for n in names))
+def calls_of(inst: _Slave) -> loop_mod.Calls:
+    """The raw calls of a Co-Simulation instance as the loop makes them."""
+    s = inst.slave
+    if inst.fmu.model_description.fmiVersion.startswith("3."):
+        f3 = s.s
+        from fmpy.fmi3 import fmi3Boolean, fmi3Float64
+        flags = (fmi3Boolean(), fmi3Boolean(), fmi3Boolean(), fmi3Float64())
+        inst._flags = flags                       # alive as long as the instance: fmi3DoStep writes into them
+        return loop_mod.Calls(f3.component, _raw(f3, "fmi3GetFloat64"), _raw(f3, "fmi3SetFloat64"),
+                              _raw(f3, "fmi3DoStep"), fmi3=True, flags=tuple(ctypes.byref(x) for x in flags),
+                              names=("fmi3GetFloat64", "fmi3SetFloat64", "fmi3DoStep"))
+    return loop_mod.Calls(s.component, _raw(s, "fmi2GetReal"), _raw(s, "fmi2SetReal"), _raw(s, "fmi2DoStep"))
 
 
 class Master:
-    """Co-simulates ScaraPlant and DsmcController; reusable for many runs (reset in between)."""
+    """Co-simulates the components of a system; reusable for many runs of systems of the same components."""
 
-    def __init__(self, plant_fmu: Optional[Path] = None, controller_fmu: Optional[Path] = None,
-                 echo: Optional[Callable[[str], None]] = None, disturbance_fmu: Optional[Path] = None):
-        """``disturbance_fmu``: the TorqueDisturbance FMU, needed only by scenarios with a
-        ``[disturbance]`` section (opened and instantiated only when given)."""
-        paths = default_paths()
-        self.plant_file = open_fmu(plant_fmu or paths["ScaraPlant"], "ScaraPlant",
-                                   plant_vars.ROWS.keys())
-        self.ctrl_file = open_fmu(controller_fmu or paths["DsmcController"], "DsmcController",
-                                  controller_vars.ROWS.keys())
-        self.dist_file = (None if disturbance_fmu is None else
-                          open_fmu(disturbance_fmu, "TorqueDisturbance", dist_vars.ROWS.keys()))
+    def __init__(self, system: System, echo: Optional[Callable[[str], None]] = None):
         self.echo = echo if echo is not None else (lambda line: print(line, file=sys.stderr))
-        self.plant: Optional[_Slave] = None
-        self.ctrl: Optional[_Slave] = None
-        self.dist: Optional[_Slave] = None
-        self._active: tuple = ()           # the instances the current run uses
-        # preallocated exchange buffers
-        # y and u (controller outputs, then the disturbance's) side by side: a sink copies a row in one go
-        both = _array(len(PLANT_OUT) + len(CTRL_OUT) + len(DIST_OUT))
-        self.y = (ctypes.c_double * len(PLANT_OUT)).from_buffer(both)
-        self.u = (ctypes.c_double * (len(CTRL_OUT) + len(DIST_OUT))).from_buffer(both, ctypes.sizeof(self.y))
-        self.u_dist = (ctypes.c_double * len(DIST_OUT)).from_buffer(
-            both, ctypes.sizeof(self.y) + len(CTRL_OUT) * ctypes.sizeof(ctypes.c_double))
-        self.y_ctrl = (ctypes.c_double * len(CTRL_IN)).from_buffer(self.y)
-        self.u_plant = (ctypes.c_double * len(PLANT_IN)).from_buffer(self.u)
-        self.vr_plant_out = _vrs(self.plant_file, PLANT_OUT)
-        self.vr_plant_in = _vrs(self.plant_file, PLANT_IN)
-        self.vr_ctrl_in = _vrs(self.ctrl_file, CTRL_IN)
-        self.vr_ctrl_out = _vrs(self.ctrl_file, CTRL_OUT)
-        self.vr_nderiv = (ctypes.c_uint * 1)(self.plant_file.vr("n_deriv"))
-        self.vr_plant_dist = _vrs(self.plant_file, PLANT_DIST_IN)
-        self.vr_dist_out = None if self.dist_file is None else _vrs(self.dist_file, DIST_OUT)
-        # instantiate now, so that an FMU that cannot be loaded is refused before a run writes anything
-        with deferred_interrupts():
-            try:
-                self._fresh_instances()
-            except BaseException:
-                self.close()
-                raise
+        self.components = {c.name: c for c in system.components}
+        self.files: Dict[str, FmuFile] = {}
+        self.inst: Dict[str, Any] = {}
+        self._active: Tuple[str, ...] = ()
+        self._formatting = False
+        try:
+            for c in system.components:
+                self.files[c.name] = open_file(c)
+            native = {c.name: c.interface == "cs" and not c.info.pythonfmu and not c.ours
+                      and not c.info.fmi_version.startswith("3.") for c in system.components}
+            self._formatting = any(native.values()) and formatted_log.acquire()
+            self.formatted = {name: n and self._formatting for name, n in native.items()}
+            with deferred_interrupts():
+                for c in system.components:
+                    self.inst[c.name] = self._make(c.name)
+        except BaseException:
+            self.close()
+            raise
+
+    def _make(self, name: str) -> Any:
+        c = self.components[name]
+        if c.interface == "me":
+            from scara_cosim.cosim.me_component import MeComponent
+            return MeComponent(self.files[name], name, self.echo)
+        return _Slave(self.files[name], name, self.echo, formatted=self.formatted[name])
 
     @property
     def guids(self) -> Dict[str, str]:
-        """GUIDs of the FMUs of the last run (the disturbance's only if that run had one)."""
-        out = {"ScaraPlant": self.plant_file.guid, "DsmcController": self.ctrl_file.guid}
-        if self.dist_file is not None and self.dist is not None and self.dist in self._active:
-            out["TorqueDisturbance"] = self.dist_file.guid
-        return out
-
-    def _instances(self):
-        return (self.plant, self.ctrl, self.dist)
-
-    # -- lifecycle ---------------------------------------------------------
-    def _fresh_instances(self, with_dist: bool = True) -> None:
-        """Instantiate the FMUs, or reset the live ones that a run has used (fmi2Reset) for the
-        next run; the disturbance's only ``with_dist`` (a run without one leaves it untouched)."""
-        todo = [("plant", self.plant_file, "plant"), ("ctrl", self.ctrl_file, "controller")]
-        if self.dist_file is not None and with_dist:
-            todo.append(("dist", self.dist_file, "disturbance"))
-        for attr, fmu_file, name in todo:
-            setattr(self, attr, fresh(getattr(self, attr), functools.partial(_Slave, fmu_file, name, self.echo)))
+        """Component name -> GUID (FMI 3.0: instantiation token) of the FMUs of the last run."""
+        return {name: self.files[name].guid for name in (self._active or tuple(self.files))}
 
     def close(self) -> None:
         """Terminate and free the instances."""
-        for inst in self._instances():
+        for name, inst in list(self.inst.items()):
             if inst is not None:
                 inst.close()
-        self.plant = self.ctrl = self.dist = None
+            self.inst[name] = None
+        if self._formatting:
+            self._formatting = False
+            formatted_log.release()
 
     def __enter__(self) -> "Master":
         return self
 
-    def __exit__(self, *exc) -> None:
+    def __exit__(self, *exc: Any) -> None:
         self.close()
 
     # -- one run -----------------------------------------------------------
-    def run(self, sc: Scenario, sink: Callable[[float, ctypes.Array, ctypes.Array], bool],
+    def run(self, system: System, sink: Callable[[float, Any], bool],
             progress: Optional[Callable[[float], None]] = None) -> RunInfo:
-        """Co-simulate ``sc``; ``sink(t, y, u)`` gets every plant communication point and returns
-        False to stop (e.g. divergence).  ``progress(t)`` is called about 200 times per run.
-        Ctrl-C raises KeyboardInterrupt between FMU calls (``deferred_interrupts``)."""
+        """Co-simulate ``system``; ``sink(t, row)`` gets every communication point's row (the columns of
+        ``system.columns``, a ctypes array reused from point to point) and returns False to stop;
+        ``progress(t)`` about 200 times.  Ctrl-C raises KeyboardInterrupt between FMU calls."""
+        missing = [c.name for c in system.components if c.name not in self.files]
+        if missing:
+            raise UserError(f"{system.name} needs the components {', '.join(missing)}, which the master was not "
+                            f"given")
+        if self._formatting:               # another fmpy user may have taken the proxy's slot since
+            formatted_log.retake()
         with deferred_interrupts():
             try:
-                self._fresh_instances(sc.disturbance is not None)
-                return self._run(sc, cast(_Slave, self.plant), cast(_Slave, self.ctrl), sink, progress)
+                names = tuple(c.name for c in system.components)
+                for name in names:
+                    self.inst[name] = fresh(self.inst.get(name), functools.partial(self._make, name))
+                self._active = names
+                return _Run(self, system).go(sink, progress)
             except KeyboardInterrupt:
-                # without a deferring handler (not the main thread) the FMUs may be mid-call
                 self.close()
                 raise
 
-    def _run(self, sc, plant: _Slave, ctrl: _Slave, sink, progress) -> RunInfo:
-        Ts = sc.Ts
-        m = sc.experiment["plant_substeps"]
-        n_samples = int(round(sc.experiment["stop_time"] / Ts))
-        stop = n_samples * Ts
-        h = Ts / m
-        t = 0.0
-        phase = "initialisation"
-        dist = None
-        if sc.disturbance is not None:
-            if self.dist is None:
-                raise UserError(f"scenario {sc.name} has a [disturbance] section, but the master was "
-                                f"given no TorqueDisturbance FMU")
-            dist = self.dist
-        self._active = (plant, ctrl) + ((dist,) if dist is not None else ())
-        for inst in self._active:
-            inst.used = True                 # reset before the next run that needs it
+
+class _Run:
+    """One run: the instances, the row, the loop."""
+
+    def __init__(self, m: Master, system: System):
+        self.m, self.system = m, system
+        self.names = [c.name for c in system.components]
+        self.inst = [m.inst[n] for n in self.names]
+        self.files = [m.files[n] for n in self.names]
+        self.t = 0.0
+        self.where: Tuple[Optional[int], str] = (None, "initialisation")
+
+    def go(self, sink: Callable[[float, Any], bool], progress: Optional[Callable[[float], None]]) -> RunInfo:
+        system = self.system
+        n = system.n_periods
+        P = system.period
+        stop = n * P
+        for inst in self.inst:
+            inst.used = True
+        layout = loop_mod.Layout(system)
+        row = (ctypes.c_double * max(1, layout.width))()
+        for i, col in enumerate(system.columns):
+            if col.kind == "constant":
+                row[i] = col.value
+        vr_out = [(ctypes.c_uint * len(layout.outputs[i][1]))(*(self.files[i].vr(v) for v in layout.outputs[i][1]))
+                  if i in layout.outputs else None for i in range(len(self.inst))]
         try:
-            fmus = [(plant, sc.plant, plant_vars.TABLE), (ctrl, sc.controller, controller_vars.TABLE)]
-            if dist is not None:     # first: the plant starts with d(0) at its inputs (as libcosim does)
-                fmus.insert(0, (dist, sc.disturbance, dist_vars.TABLE))
-            for inst, values, table in fmus:
-                inst.setup(0.0, stop)
-                inst.set_start_values(values, table)
-                inst.enter()
-                if inst is plant and dist is not None:
-                    inst.call(inst.slave.setReal, list(self.vr_plant_dist), list(self.u_dist))
-                inst.initialised()
-                if inst is dist:
-                    assert self.vr_dist_out is not None          # set with the disturbance FMU
-                    self.u_dist[:] = inst.call(inst.slave.getReal, list(self.vr_dist_out))
-            phase = "stepping"
-            get_p, set_p, step_p = (_checked(plant.slave, f) for f in ("fmi2GetReal", "fmi2SetReal", "fmi2DoStep"))
-            get_c, set_c, step_c = (_checked(ctrl.slave, f) for f in ("fmi2GetReal", "fmi2SetReal", "fmi2DoStep"))
-            cp, cc = plant.slave.component, ctrl.slave.component
-            y, u, y_c, u_p = self.y, self.u, self.y_ctrl, self.u_plant
-            vpo, vpi, vci, vco = self.vr_plant_out, self.vr_plant_in, self.vr_ctrl_in, self.vr_ctrl_out
-            npo, nco = len(PLANT_OUT), len(CTRL_OUT)
-            jacobi = sc.master["algorithm"] == "jacobi"
-            d = controller_vars.delay_fraction(sc.controller)
-            frac = 0.0 < d < 1.0
-            every = max(1, n_samples // 200)
-            one = m == 1 and dist is None and not frac     # one plant step per sample (the loop below, j = 0)
+            plan = plan_mod.make(system)
+            self._initialise(plan, layout, row, vr_out, stop)
+            calls = [inst.calls() if hasattr(inst, "calls") else calls_of(inst) for inst in self.inst]
+            fn, binds = loop_mod.build(system, plan, calls, layout, row, vr_out,
+                                       lambda i, var: self.files[i].vr(var))
             # a sink object's own __call__, bound: calling the object itself goes through its type's slot
             push = sink.__call__ if isinstance(vars(type(sink)).get("__call__"), FunctionType) else sink
-            interrupted = _SIGINT
-            GET, SET, STEP = "fmi2GetReal", "fmi2SetReal", "fmi2DoStep"
-            for i in range(len(DIST_OUT)):
-                u[nco + i] = 0.0
-            if dist is not None:
-                get_d, step_d = (_checked(dist.slave, f) for f in ("fmi2GetReal", "fmi2DoStep"))
-                cd, vdo, vpd, u_d = dist.slave.component, self.vr_dist_out, self.vr_plant_dist, self.u_dist
-                if (st := get_d(cd, vdo, 2, u_d)) > 1:
-                    _failed(GET, st, dist)
-                if (st := set_p(cp, vpd, 2, u_d)) > 1:
-                    _failed(SET, st, plant)
-            if (st := get_p(cp, vpo, npo, y)) > 1:
-                _failed(GET, st, plant)
-            if frac:
-                who = {"p": plant, "c": ctrl, "d": dist}
-                io = fractional.Io(step_p, get_p, set_p, cp, vpo, npo, vpi, u_p, y, u, step_c, get_c, cc, vco, nco,
-                                   (step_d, get_d, cd, vdo, vpd, u_d) if dist is not None else None,
-                                   lambda name, st, w: _failed(name, st, who[w]))
-            for k in range(n_samples):
-                t = k * Ts
-                if jacobi:
-                    if (st := get_c(cc, vco, nco, u)) > 1:          # outputs of the last step first
-                        _failed(GET, st, ctrl)
-                    if (st := set_c(cc, vci, 4, y_c)) > 1:
-                        _failed(SET, st, ctrl)
-                else:
-                    if (st := set_c(cc, vci, 4, y_c)) > 1:
-                        _failed(SET, st, ctrl)
-                    if (st := get_c(cc, vco, nco, u)) > 1:
-                        _failed(GET, st, ctrl)
-                if (st := set_p(cp, vpi, 2, u_p)) > 1:
-                    _failed(SET, st, plant)
-                if one:             # h = Ts / 1 = Ts exactly: the times and steps of the loop below
-                    if interrupted[0]:
-                        raise KeyboardInterrupt
-                    if not push(t, y, u):
-                        return self._ended(False, "stopped", t, "")
-                    dt = (k + 1) * Ts - t
-                    if (st := step_p(cp, t, dt, 1)) > 1:
-                        _failed(STEP, st, plant)
-                    if (st := get_p(cp, vpo, npo, y)) > 1:
-                        _failed(GET, st, plant)
-                    if (st := step_c(cc, t, dt, 1)) > 1:
-                        _failed(STEP, st, ctrl)
-                elif frac:          # the torque of sample k starts to act at t_k + d Ts
-                    t_stop = fractional.sample(k, Ts, m, d, sink, io, interrupted)
-                    if t_stop is not None:
-                        return self._ended(False, "stopped", t_stop, "")
-                else:
-                    for j in range(m):
-                        n = k * m + j
-                        tj = n * h
-                        if interrupted[0]:
-                            raise KeyboardInterrupt
-                        if not push(tj, y, u):
-                            return self._ended(False, "stopped", tj, "")
-                        if (st := step_p(cp, tj, (n + 1) * h - tj, 1)) > 1:
-                            _failed(STEP, st, plant)
-                        if dist is not None:
-                            if (st := step_d(cd, tj, (n + 1) * h - tj, 1)) > 1:
-                                _failed(STEP, st, dist)
-                            if (st := get_d(cd, vdo, 2, u_d)) > 1:
-                                _failed(GET, st, dist)
-                            if (st := set_p(cp, vpd, 2, u_d)) > 1:
-                                _failed(SET, st, plant)
-                        if (st := get_p(cp, vpo, npo, y)) > 1:
-                            _failed(GET, st, plant)
-                    if (st := step_c(cc, t, (k + 1) * Ts - t, 1)) > 1:
-                        _failed(STEP, st, ctrl)
-                if progress is not None and k % every == 0:
-                    progress(t)
-            t = stop
-            # the final point: the controller's sample at stop_time as the master would use it
-            if jacobi:
-                if (st := get_c(cc, vco, nco, u)) > 1:
-                    _failed(GET, st, ctrl)
-            else:
-                if (st := set_c(cc, vci, 4, y_c)) > 1:
-                    _failed(SET, st, ctrl)
-                if (st := get_c(cc, vco, nco, u)) > 1:
-                    _failed(GET, st, ctrl)
-            if not push(stop, y, u):
-                return self._ended(False, "stopped", stop, "")
-            if progress is not None:
-                progress(stop)
+            every = max(1, n // 200)
+            stopped = fn(binds, n, P, push, progress, every, _SIGINT)
+            if stopped is not None:
+                return self._ended(False, "stopped", stopped, "")
             return self._ended(True, "completed", stop, "")
-        except Exception as exc:
-            from fmpy.fmi1 import FMICallException
-            if not isinstance(exc, FMICallException):
-                raise
-            which = self._culprit(plant, ctrl, dist)
-            msg = f"{phase} failed at t = {t:.6g} s: {exc} {which}"
-            if "fatal" in str(exc).lower():
-                for inst in (plant, ctrl) + ((dist,) if dist is not None else ()):
-                    if any(" FATAL]" in m for m in inst.messages):
-                        inst.abandon()
-                    else:
-                        inst.close()
-            return self._ended(False, "fmu_error", t, msg)
+        except loop_mod.CallFailed as exc:
+            return self._failed(exc.index, exc.call, exc.status, exc.time)
+        except _InitFailed as exc:
+            return self._failed(exc.index, exc.call, exc.status, 0.0)
 
-    def _culprit(self, plant: _Slave, ctrl: _Slave, dist: Optional[_Slave] = None) -> str:
-        lines = [m for inst in (plant, ctrl, dist) if inst is not None for m in inst.messages
-                 if not m.split("]")[0].endswith(("OK", "WARNING"))]
-        return lines[-1] if lines else "(no message from the FMUs)"
+    def _initialise(self, plan: plan_mod.Plan, layout: loop_mod.Layout, row: Any, vr_out: Sequence[Any],
+                    stop: float) -> None:
+        system = self.system
+        index = {name: i for i, name in enumerate(self.names)}
+        links = system.links
+        for name in system.step_order():
+            i = index[name]
+            inst, comp = self.inst[i], system.components[i]
+            self._call(i, "setupExperiment", inst.setup, 0.0, stop)
+            if comp.interface == "me":
+                inst.configure(comp.values, comp.ours)
+            self._starts(i, comp)
+            self._call(i, "enterInitializationMode", inst.enter)
+            lis = plan.init_sets.get(i, ())
+            if lis:
+                vrs = [self.files[i].vr(links[li].dst_var) for li in lis]
+                vals = [links[li].factor * row[layout.pos[(links[li].src, links[li].src_var)]] + links[li].offset
+                        if not links[li].identity else row[layout.pos[(links[li].src, links[li].src_var)]]
+                        for li in lis]
+                self._call(i, _name(self.files[i], "SetReal"), inst.slave.setReal, vrs, vals)
+            self._call(i, "exitInitializationMode", inst.initialised)
+            if i in layout.outputs:
+                off, outs = layout.outputs[i]
+                vals = self._call(i, _name(self.files[i], "GetReal"), inst.slave.getReal, list(vr_out[i]))
+                for q, v in enumerate(vals):
+                    row[off + q] = v
+
+    def _call(self, i: int, call: str, fn: Callable, *args: Any) -> Any:
+        try:
+            return self.inst[i].call(fn, *args)
+        except Exception as exc:
+            status = getattr(exc, "status", None)
+            if isinstance(status, int):
+                raise _InitFailed(i, call, status) from None
+            raise
+
+    def _starts(self, i: int, comp: Component) -> None:
+        """The component's values, each by its variable's type (an enumeration as an integer)."""
+        inst, f = self.inst[i], self.files[i]
+        fmi3 = f.model_description.fmiVersion.startswith("3.")
+        by: Dict[str, List[Tuple[int, Any]]] = {}
+        for name, value in comp.values.items():
+            var = f.variables.get(name)          # the type as the FMU's own model description declares it
+            if var is None:
+                continue
+            if fmi3:
+                kind = "Int64" if var.type == "Enumeration" else var.type
+            else:
+                kind = "Integer" if var.type == "Enumeration" else var.type
+            conv = {"Real": float, "Float64": float, "Float32": float, "Boolean": bool}.get(kind, int)
+            by.setdefault(kind, []).append((f.vr(name), value if kind == "String" else conv(value)))
+        target = inst.slave.s if fmi3 else inst.slave
+        for kind, pairs in by.items():
+            setter = getattr(target, f"set{kind}", None)
+            if setter is None:
+                raise UserError(f"{comp.name}: values of type {kind} cannot be set here")
+            self._call(i, f"{_name(f, 'Set' + kind)} (start values)", setter, [v for v, _ in pairs],
+                       [x for _, x in pairs])
+
+    def _failed(self, i: int, call: str, status: int, t: float) -> RunInfo:
+        inst = self.inst[i]
+        inst.failed(status)
+        for other in self.inst:
+            if other is not None and any(" FATAL]" in x for x in other.messages):
+                other.abandon()
+        own = [x for x in inst.messages if not x.split("]")[0].endswith(("OK",))]
+        tail = f": {_one_line(own[-1])}" if own else " (the FMU logged no message)"
+        label = _STATUS[status] if 0 <= status < len(_STATUS) else str(status)
+        name = self.names[i]
+        msg = f"{name} {call} failed at t = {t:.6g} s ({label}){tail}"
+        info = self._ended(False, "fmu_error", t, msg)
+        info.component, info.call, info.status = name, call, label
+        return info
 
     def _ended(self, completed: bool, reason: str, t: float, message: str) -> RunInfo:
         n_deriv = 0
-        if self.plant is not None and self.plant.state == STEPPING:
-            try:
-                n_deriv = self.plant.slave.getInteger(list(self.vr_nderiv))[0]
-            except Exception:
-                pass
-        active = [inst for inst in self._active if inst is not None]
-        for inst in active:
+        for i, c in enumerate(self.system.components):
+            inst = self.inst[i]
+            if c.ours and c.info.model_name == "ScaraPlant" and inst.state == STEPPING:
+                try:
+                    n_deriv = inst.get_integer(self.files[i].vr("n_deriv"))
+                except Exception:
+                    pass
+        for inst in self.inst:
             inst.terminate()            # once, where the instance's state allows it
-        log = [m for inst in active for m in inst.messages]
+        log = [x for inst in self.inst for x in inst.messages]
         return RunInfo(completed, reason, t, message, n_deriv, log)
+
+
+class _InitFailed(Exception):
+    def __init__(self, index: int, call: str, status: int):
+        super().__init__(call)
+        self.index, self.call, self.status = index, call, status
+
+
+def _name(f: FmuFile, what: str) -> str:
+    """The FMI function's name in the FMU's version (fmi2GetReal, fmi3GetFloat64, ...)."""
+    if f.model_description.fmiVersion.startswith("3."):
+        return "fmi3" + {"GetReal": "GetFloat64", "SetReal": "SetFloat64"}.get(what, what)
+    return "fmi2" + what

@@ -20,12 +20,9 @@ from typing import Any, Dict, List, Optional, Tuple, cast
 import numpy as np
 
 from scara_cosim import atomic
-from scara_cosim.controller import variables as controller_vars
-from scara_cosim.cosim import classify, csvchunk
+from scara_cosim.cosim import csvchunk, judge
 from scara_cosim.cosim.columns import ColumnStore
-from scara_cosim.cosim.master import COLUMNS, CTRL_OUT, DIST_OUT, PLANT_OUT
-from scara_cosim.disturbance import variables as dist_vars
-from scara_cosim.plant import variables as plant_vars
+from scara_cosim.system.model import System
 
 RESULT = "result.csv"
 PARTIAL = "result.partial.csv"
@@ -37,15 +34,10 @@ FIGURES = ("tracking.png", "errors.png", "sliding.png", "torques.png", "phase.pn
 FORMAT_VERSION = 1
 HISTORY_ROWS = 1 << 17      # rows kept in memory for the tail of a run that stops early
 
-_IDX = {name: i for i, name in enumerate(COLUMNS)}
-
-
-def units() -> Dict[str, str]:
+def units(system: System) -> Dict[str, str]:
     """Unit of every result column (FMI unit names; "" for dimensionless)."""
     out = {"time": "s"}
-    out.update({n: plant_vars.ROWS[n].unit for n in PLANT_OUT})
-    out.update({n: controller_vars.ROWS[n].unit for n in CTRL_OUT})
-    out.update({n: dist_vars.ROWS[n].unit for n in DIST_OUT})
+    out.update({c.name: c.unit for c in system.columns})
     return out
 
 
@@ -80,27 +72,28 @@ def _finite(x: Any) -> Any:
 
 
 class ResultSink:
-    """Receives every communication point from the master, streams it to disk, classifies on the fly.
+    """Receives every communication point's row from the master, streams it to disk, judges on the fly.
 
-    Called as ``sink(t, y, u)`` with the master's ctypes arrays (plant outputs,
-    controller outputs); returns False to stop the run once a divergence bound
-    is passed.
-    """
+    Called as ``sink(t, row)`` with the master's row (a ctypes array of the system's columns, reused
+    from point to point); returns False to stop the run once a divergence bound is passed, or a value
+    that is not a finite number appears (``nonfinite``: the time and the column)."""
 
-    def __init__(self, folder: Optional[Path], stop_time: float, chunk: int = 4096,
-                 store: Optional[ColumnStore] = None):
+    def __init__(self, folder: Optional[Path], system: System, store: Optional[ColumnStore] = None,
+                 chunk: int = 4096, rows_per_period: int = 1):
         self.folder = Path(folder) if folder is not None else None
         self.store = store          # every row also kept in memory here (the API's Result.data)
-        self.stop_time = stop_time
+        self.stop_time = system.stop_time
         self.chunk = chunk
-        self._rows = array("d")         # rows of this chunk, flat: time, plant outputs, controller outputs
-        self._bytes = None              # (y, u, views, view): the master's arrays, as bytes (see _bind)
+        self.names = ["time"] + [c.name for c in system.columns]
+        self.width = len(self.names)
+        self.judge = judge.for_system(system, rows_per_period)
+        self._bad = self.judge.bad
+        self._rows = array("d")         # rows of this chunk, flat: time, then the columns
+        self._bytes: Any = None         # (row, its bytes)
         self.i = 0
         self.rows = 0
-        self.stats = classify.TailStats(t_tail=(1 - classify.TAIL) * stop_time,
-                                        t_mid=(1 - classify.TAIL / 2) * stop_time)
-        self.max_tau = 0.0
         self.t_diverged: Optional[float] = None
+        self.nonfinite: Optional[Tuple[float, str]] = None
         self.t_last = 0.0
         # for the tail of a run that stops early: where each flushed chunk starts in the CSV
         # (time, file offset), or, with no CSV, the last HISTORY_ROWS rows in memory (or the store)
@@ -113,59 +106,60 @@ class ResultSink:
         if self.folder is not None:
             self.part = self.folder / f".{RESULT}.part"
             self._fh = open(self.part, "wb")
-            self._fh.write((",".join(COLUMNS) + "\n").encode("ascii"))
+            self._fh.write((",".join(self.names) + "\n").encode("utf-8"))
 
-    def __call__(self, t: float, y, u) -> bool:
+    @property
+    def max_tau(self) -> float:
+        return self.judge.max_tau
+
+    def __call__(self, t: float, row: Any) -> bool:
         b = self._bytes
-        if b is None or b[0] is not y or b[1] is not u:
-            b = self._bytes = self._bind(y, u)
+        if b is None or b[0] is not row:
+            b = self._bytes = self._bind(row)
         rows = self._rows
         rows.append(t)
-        if b[3] is not None:            # y and u side by side (the master's): one view of both
-            rows.frombytes(b[3])
-        elif b[2] is not None:
-            for view in b[2]:
-                rows.frombytes(view)
+        if b[1] is not None:
+            rows.frombytes(b[1])
         else:
-            rows.extend(y)
-            rows.extend(u)
+            rows.extend(row)
         self.i += 1
         self.t_last = t
-        if classify.out_of_bounds(y[0], y[1], u[2], u[3]):
+        if self._bad(row):
             self.t_diverged = t
             self._flush()
             return False
         if self.i == self.chunk:
-            self._flush()
+            return self._flush()
         return True
 
-    @staticmethod
-    def _bind(y, u):
-        """(y, u, views, view): the bytes of y and u to append (``view``: one view of both when the two
-        arrays are side by side in memory, as the master's are, else None), or views None: appended
-        value by value."""
-        if len(y) != len(PLANT_OUT) or len(u) != len(CTRL_OUT) + len(DIST_OUT):
-            raise ValueError(f"sink: {len(y)} plant and {len(u)} controller and disturbance values, expected "
-                             f"{len(PLANT_OUT)} and {len(CTRL_OUT) + len(DIST_OUT)}")
-        if not (isinstance(y, ctypes.Array) and isinstance(u, ctypes.Array)
-                and y._type_ is ctypes.c_double and u._type_ is ctypes.c_double):
-            return (y, u, None, None)
-        by, bu = memoryview(y).cast("B"), memoryview(u).cast("B")
-        if ctypes.addressof(y) + len(by) == ctypes.addressof(u):
-            both = (ctypes.c_char * (len(by) + len(bu))).from_address(ctypes.addressof(y))
-            view = memoryview(both).cast("B")
-            return (y, u, (view,), view)
-        return (y, u, (by, bu), None)
+    def _bind(self, row: Any) -> Tuple[Any, Any]:
+        if len(row) != self.width - 1:
+            raise ValueError(f"sink: {len(row)} values, expected {self.width - 1} ({', '.join(self.names[1:])})")
+        if isinstance(row, ctypes.Array) and row._type_ is ctypes.c_double:
+            return (row, memoryview(row).cast("B"))
+        return (row, None)
 
-    def _flush(self) -> None:
+    def _flush(self) -> bool:
+        """Write the chunk; False when it holds a value that is not a finite number (kept: the rows before it)."""
         if self.i == 0:
-            return
-        block = np.frombuffer(self._rows, dtype=float).reshape(self.i, len(COLUMNS))    # a view
+            return True
+        block = np.frombuffer(self._rows, dtype=float).reshape(self.i, self.width)    # a view
+        ok = True
+        if self.nonfinite is None and self.t_diverged is None and not np.isfinite(block).all():
+            r, c = (int(x) for x in np.argwhere(~np.isfinite(block))[0])
+            self.nonfinite = (float(block[r, 0]), self.names[c])
+            block = block[:r]
+            ok = False
+        if len(block):
+            self._block(block)
+        del block                       # the view must go before the rows can be cleared
+        del self._rows[:]
+        self.i = 0
+        return ok
+
+    def _block(self, block: np.ndarray) -> None:
         t = block[:, 0]
-        self.stats.update(t, (block[:, _IDX["e1"]], block[:, _IDX["e2"]]),
-                          (block[:, _IDX["s1"]], block[:, _IDX["s2"]]))
-        taus = np.abs(block[:, [_IDX["tau1"], _IDX["tau2"]]])
-        self.max_tau = max(self.max_tau, float(np.nanmax(taus)) if np.isfinite(taus).any() else np.inf)
+        self.judge.update(block)
         if self.store is not None:
             self.store.append(block)
         if self._fh is not None:
@@ -176,10 +170,7 @@ class ResultSink:
             self._history_rows += len(block)
             while self._history_rows - len(self._history[0]) >= HISTORY_ROWS:
                 self._history_rows -= len(self._history.popleft())
-        del block, t, taus              # the view must go before the rows can be cleared
-        del self._rows[:]
-        self.rows += self.i
-        self.i = 0
+        self.rows += len(block)
 
     def finish(self, complete: bool) -> Optional[Path]:
         """Flush, close and rename the CSV (result.csv, or result.partial.csv when not complete)."""
@@ -215,17 +206,17 @@ class ResultSink:
             self.part.unlink(missing_ok=True)
 
     def tail_of_early_stop(self) -> None:
-        """After an early stop, the tail statistics over the last 20 % of what ran.
+        """After an early stop, the judge's tail statistics over the last 20 % of what ran.
 
         Read back from the CSV, from the chunk that holds the tail's start on (memory
         stays flat however long the run); with no CSV, from the store (every row), else from
         the last HISTORY_ROWS rows kept in memory (all of them when the run was shorter)."""
         t_end = self.t_last
-        stats = classify.TailStats(t_tail=(1 - classify.TAIL) * t_end, t_mid=(1 - classify.TAIL / 2) * t_end)
+        t_tail = self.judge.t_tail(t_end)
         data = None
         if self.csv is not None and self._offsets:
             starts = [t0 for t0, _ in self._offsets]
-            offset = self._offsets[max(0, bisect.bisect_right(starts, stats.t_tail) - 1)][1]
+            offset = self._offsets[max(0, bisect.bisect_right(starts, t_tail) - 1)][1]
             with open(self.csv, encoding="ascii") as fh:
                 fh.seek(offset)
                 data = np.loadtxt(fh, delimiter=",", ndmin=2)
@@ -233,10 +224,7 @@ class ResultSink:
             data = self.store.table()
         elif self._history:
             data = np.concatenate(list(self._history))
-        if data is not None and data.size:
-            stats.update(data[:, 0], (data[:, _IDX["e1"]], data[:, _IDX["e2"]]),
-                         (data[:, _IDX["s1"]], data[:, _IDX["s2"]]))
-        self.stats = stats
+        self.judge.retail(data, t_end)
 
 
 def read_result(folder: Path) -> Dict[str, np.ndarray]:

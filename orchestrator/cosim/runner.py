@@ -1,4 +1,4 @@
-"""One co-simulation end to end: scenario -> master -> result folder (used by run, reproduce, sweep)."""
+"""One co-simulation end to end: system -> master -> result folder (used by run, reproduce, sweep, the studies)."""
 from __future__ import annotations
 
 import functools
@@ -7,14 +7,15 @@ import platform
 import time
 from importlib import metadata
 from pathlib import Path
-from typing import Any, Callable, Dict, List, Optional, Protocol, Tuple, cast
+from typing import Any, Callable, Dict, List, Optional, Protocol, Tuple
 
 from scara_cosim import atomic
-from scara_cosim.cosim import classify, results
+from scara_cosim.cosim import plan as plan_mod, results, summary as summary_mod
 from scara_cosim.cosim.columns import ColumnStore
-from scara_cosim.cosim.master import RunInfo, deferred_interrupts
-from scara_cosim.cosim.scenario import Scenario
+from scara_cosim.cosim.interrupts import deferred_interrupts
+from scara_cosim.cosim.master import RunInfo
 from scara_cosim.errors import UserError
+from scara_cosim.system.model import System
 
 
 def versions() -> Dict[str, str]:
@@ -49,16 +50,21 @@ def prepare_folder(folder: Path) -> Path:
 class Engine(Protocol):
     """What a run needs of a master (ours, or another engine: docs/architecture.md)."""
 
-    def run(self, sc: Scenario, sink: Callable[..., bool],
+    def run(self, system: System, sink: Callable[..., bool],
             progress: Optional[Callable[[float], None]] = None) -> RunInfo: ...
 
     @property
     def guids(self) -> Dict[str, str]: ...
 
 
-def simulate(sc: Scenario, folder: Optional[Path], master: Engine,
+def rows(system: System) -> int:
+    """Rows of a complete run of ``system``: one per communication point, t = 0 and the stop time included."""
+    return system.n_periods * len(plan_mod.make(system).points) + 1
+
+
+def simulate(sc: System, folder: Optional[Path], master: Engine,
              progress_bar: bool = False, store: Optional[ColumnStore] = None) -> Dict[str, Any]:
-    """Co-simulate ``sc`` with ``master``; write the result folder (unless None); return the summary.
+    """Co-simulate the system ``sc`` with ``master``; write the result folder (unless None); return the summary.
 
     ``store`` (optional) also keeps every row in memory, as the run goes.
 
@@ -70,7 +76,7 @@ def simulate(sc: Scenario, folder: Optional[Path], master: Engine,
         return _simulate(sc, folder, master, progress_bar, store)
 
 
-def _simulate(sc: Scenario, folder: Optional[Path], master: Engine, progress_bar: bool,
+def _simulate(sc: System, folder: Optional[Path], master: Engine, progress_bar: bool,
               store: Optional[ColumnStore]) -> Dict[str, Any]:
     started: List[atomic.Background] = []   # scenario.toml, units.json: fsynced in a thread during the run
     if folder is not None:
@@ -84,13 +90,10 @@ def _simulate(sc: Scenario, folder: Optional[Path], master: Engine, progress_bar
             (the job is waited for before the result's own files are put in place)."""
             for stale in (results.SUMMARY, results.RESULT, results.PARTIAL) + results.FIGURES:
                 (where / stale).unlink(missing_ok=True)
-        unit_table = results.units()
-        if sc.is_foreign:
-            from scara_cosim.cosim import foreign_results
-            unit_table = foreign_results.units(sc)
+        unit_table = results.units(sc)
         started = [atomic.write_texts_background(
-            [(folder / results.SCENARIO, sc.to_toml()), (folder / results.UNITS, results.json_text(unit_table))],
-            before=remove_stale)]
+            [(folder / results.SCENARIO, summary_mod.scenario_toml(sc)),
+             (folder / results.UNITS, results.json_text(unit_table))], before=remove_stale)]
     try:
         return _run(sc, folder, master, progress_bar, started, store)
     except BaseException:
@@ -99,14 +102,10 @@ def _simulate(sc: Scenario, folder: Optional[Path], master: Engine, progress_bar
         raise
 
 
-def _run(sc: Scenario, folder: Optional[Path], master: Engine, progress_bar: bool,
+def _run(sc: System, folder: Optional[Path], master: Engine, progress_bar: bool,
          started: List[atomic.Background], store: Optional[ColumnStore]) -> Dict[str, Any]:
-    stop = sc.experiment["stop_time"]
-    if sc.is_foreign:
-        from scara_cosim.cosim import foreign_results
-        sink: results.ResultSink = foreign_results.ForeignSink(folder, sc, store=store)
-    else:
-        sink = results.ResultSink(folder, stop, store=store)
+    stop = sc.stop_time
+    sink = results.ResultSink(folder, sc, store=store, rows_per_period=len(plan_mod.make(sc).points))
     bar = _progress(stop, sc.name) if progress_bar else None
     t0 = time.perf_counter()
     info: Optional[RunInfo] = None
@@ -118,7 +117,7 @@ def _run(sc: Scenario, folder: Optional[Path], master: Engine, progress_bar: boo
             for job in started:         # the older run's files are gone before this run's are in place
                 job.wait()
             sink.finish(complete=False)
-            summary = _summary(sc, master, sink, None, wall, interrupted=True)
+            summary = summary_mod.summary(sc, master, sink, None, wall, interrupted=True)
             if folder is not None:
                 results.write_json(folder / results.SUMMARY, summary)
         except Exception:
@@ -133,6 +132,8 @@ def _run(sc: Scenario, folder: Optional[Path], master: Engine, progress_bar: boo
     csv_job: Optional[atomic.Background] = None
     try:
         wall = time.perf_counter() - t0
+        if info.stop_reason == "stopped" and sink.nonfinite is not None:
+            info = summary_mod.nonfinite(sc, info, sink.nonfinite)
         ended_ok = info.completed or (info.stop_reason == "stopped" and sink.t_diverged is not None)
         for job in started:             # the older run's files are gone before this run's are in place
             job.wait()
@@ -143,7 +144,7 @@ def _run(sc: Scenario, folder: Optional[Path], master: Engine, progress_bar: boo
             csv_job.wait()              # the tail is read back from the CSV
         if not info.completed:
             sink.tail_of_early_stop()
-        summary = _summary(sc, master, sink, info, wall)
+        summary = summary_mod.summary(sc, master, sink, info, wall)
         if folder is not None:
             results.write_json(folder / results.SUMMARY, summary, after=csv_job)
     except BaseException:
@@ -169,114 +170,3 @@ def _progress(stop: float, name: str):
     from tqdm.auto import tqdm
     return tqdm(total=stop, unit="s", desc=name, delay=1.0, leave=False,
                 bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.2f}/{total:.2f} s simulated [{elapsed}<{remaining}]")
-
-
-def _summary(sc: Scenario, master: Engine, sink: results.ResultSink, info: Optional[RunInfo],
-             wall: float, interrupted: bool = False) -> Dict[str, Any]:
-    if sc.is_foreign:
-        return _foreign_summary(sc, master, sink, info, wall, interrupted)
-    st = sink.stats
-    diverged = sink.t_diverged is not None
-    done = cast(RunInfo, info)          # None only when interrupted
-    if interrupted:
-        outcome, complete, reason, t_end, message = None, False, "interrupted", sink.t_last, "interrupted by the user"
-    elif done.stop_reason == "fmu_error":
-        outcome, complete, reason, t_end, message = None, False, "fmu_error", done.t_end, done.message
-    else:
-        outcome = classify.classify(st, sc.controller["phi"], sc.Ts, diverged, sc.controller["ref_omega"])
-        complete, reason, t_end, message = True, "diverged" if diverged else "completed", done.t_end, ""
-    simulated = t_end if t_end else 0.0
-    return {
-        "format_version": results.FORMAT_VERSION,
-        "scenario": sc.name,
-        "outcome": outcome,
-        "complete": complete,
-        "stop_reason": reason,
-        "message": message,
-        "stop_time": sc.experiment["stop_time"],
-        "t_end": t_end,
-        "t_diverged": sink.t_diverged,
-        "max_abs_e_tail": st.max_e,
-        "max_abs_s_tail": st.max_s,
-        "max_abs_tau": sink.max_tau,
-        "sign_changes_tail": dict(st.sign_changes),
-        "rows": sink.rows,
-        "wall_time_s": wall,
-        "real_time_factor": simulated / wall if wall > 0 else None,
-        "plant_derivative_evaluations": info.n_deriv if info else None,
-        "algorithm": sc.master["algorithm"],
-        "computation_delay": sc.controller["computation_delay"],
-        "plant_integrator": sc.plant["integrator"],
-        "thresholds": classify.thresholds(),
-        "fmu_guids": master.guids,
-        "versions": versions(),
-        "fmu_log": (info.log[-20:] if info else []),
-    }
-
-
-def _foreign_summary(sc: Scenario, master: Engine, sink: results.ResultSink, info: Optional[RunInfo],
-                     wall: float, interrupted: bool) -> Dict[str, Any]:
-    """summary.json of a loop with a foreign FMU: the outcome by the rule its controller allows, the
-    components (paths, SHA-256, GUIDs, FMI versions), the sample period's source and semantics."""
-    from scara_cosim.cosim import foreign_master, foreign_results
-    assert isinstance(sink, foreign_results.ForeignSink)
-    fig = sink.outcome()
-    done = cast(RunInfo, info)
-    if interrupted:
-        outcome, complete, reason, t_end, message = None, False, "interrupted", sink.t_last, "interrupted by the user"
-    elif done.stop_reason == "fmu_error":
-        outcome, complete, reason, t_end, message = None, False, "fmu_error", done.t_end, done.message
-    else:
-        diverged = sink.t_diverged is not None
-        outcome, complete = fig["outcome"], True
-        reason, t_end, message = "diverged" if diverged else "completed", done.t_end, ""
-    guids = master.guids
-    components = {}
-    for role, info_ in foreign_master.describe(sc).items():
-        foreign = role in sc.foreign
-        components[role] = {"foreign": foreign, "model_name": info_.model_name,
-                            "fmi_version": info_.fmi_version if foreign else _fmi_version(master, role),
-                            "path": str(info_.path) if foreign else None,
-                            "sha256": info_.sha256 if foreign else None,
-                            "generation_tool": info_.generation_tool, "guid": guids.get(role)}
-    w = sc.wiring
-    semantics = ("direct feedthrough: the torque computed from y(t_k) acts from t_k" if w.feedthrough else
-                 "no direct feedthrough: the torque of y(t_k) acts from t_(k+1)")
-    simulated = t_end if t_end else 0.0
-    return {
-        "format_version": results.FORMAT_VERSION,
-        "scenario": sc.name,
-        "outcome": outcome,
-        "outcome_rule": fig["rule"],
-        "complete": complete,
-        "stop_reason": reason,
-        "message": message,
-        "stop_time": sc.experiment["stop_time"],
-        "t_end": t_end,
-        "t_diverged": sink.t_diverged,
-        "max_abs_e_tail": fig["max_abs_e_tail"],
-        "max_abs_s_tail": fig.get("max_abs_s_tail"),
-        "max_abs_tau": fig["max_abs_tau"],
-        "sign_changes_tail": fig.get("sign_changes_tail"),
-        "torque_sign_changes_tail": fig.get("torque_sign_changes_tail"),
-        "rows": sink.rows,
-        "wall_time_s": wall,
-        "real_time_factor": simulated / wall if wall > 0 else None,
-        "algorithm": sc.master["algorithm"],
-        "sample_period": sc.Ts,
-        "sample_period_source": sc.Ts_source,
-        "sample_semantics": semantics,
-        "connections": {f"{k.dst_role}.{k.dst}": f"{k.src_role}.{k.src}" + (
-            f" * {k.a:.17g} + {k.b:.17g}" if (k.a, k.b) != (1.0, 0.0) else "") for k in w.links},
-        "components": components,
-        "thresholds": fig["thresholds"],
-        "fmu_guids": guids,
-        "versions": versions(),
-        "fmu_log": (info.log[-20:] if info else []),
-    }
-
-
-def _fmi_version(master: Engine, role: str) -> Optional[str]:
-    """The FMI version of the FMU the master loaded for ``role`` (None when it does not say)."""
-    f = getattr(master, "files", {}).get(role)
-    return None if f is None else str(f.model_description.fmiVersion)

@@ -63,19 +63,17 @@ from pathlib import Path
 from typing import Any, Dict, List, Tuple
 
 from scara_cosim import atomic
-from scara_cosim.cosim.scenario import Scenario
 from scara_cosim.errors import UserError
 from scara_cosim.interop import ssp
+from scara_cosim.system.model import System
 
 MODEL_NAME = "ScaraClosedLoop"
+# our arm's outputs of the container (a loop of other FMUs shows every Real output of every component)
 EXPOSED: Dict[str, Tuple[str, ...]] = {
-    ssp.PLANT: ("q1", "q2", "qd1", "qd2", "qdd1", "qdd2", "E_kin", "E_pot", "E_total", "x_tip", "y_tip"),
-    ssp.CONTROLLER: ("tau1", "tau2", "s1", "s2"),
-    ssp.DISTURBANCE: ("d1", "d2"),               # only with a [disturbance] section
+    "plant": ("q1", "q2", "qd1", "qd2", "qdd1", "qdd2", "E_kin", "E_pot", "E_total", "x_tip", "y_tip"),
+    "controller": ("tau1", "tau2", "s1", "s2"),
+    "disturbance": ("d1", "d2"),               # only with a [disturbance] section
 }
-# torque first (see above): controller -> plant, then plant -> controller
-CONNECTIONS = tuple(c for c in ssp.CONNECTIONS if c[0] == ssp.CONTROLLER) + \
-    tuple(c for c in ssp.CONNECTIONS if c[0] == ssp.PLANT)
 _TYPE3 = {"Real": "Float64", "Integer": "Int32", "Boolean": "Boolean",
           "Float64": "Float64", "Int32": "Int32"}
 
@@ -89,70 +87,66 @@ def check_target(out: Path) -> Path:
     return ssp.check_file_target(out, ".fmu", "the closed-loop FMU")
 
 
-def configuration(sc: Scenario, fmu_paths: Dict[str, Path]):
-    """The fmpy.container_fmu Configuration of scenario ``sc`` with the FMUs at ``fmu_paths``."""
+def configuration(system: System):
+    """The fmpy.container_fmu Configuration of ``system`` (every component's FMU file given)."""
     import attrs
     from fmpy import read_model_description
     from fmpy.container_fmu.config import Component, Configuration, Connection
     from fmpy.model_description import CoSimulation, DefaultExperiment, ModelDescription, ModelVariable, Unknown
 
     comps, mds, variables = {}, {}, {}
-    present = ssp.components(sc)                 # plant, controller (, disturbance)
-    for comp in present:
-        model = ssp.MODELS[comp]
-        path = Path(sc.foreign[comp].path) if comp in sc.foreign else Path(fmu_paths[model])
+    for c in system.components:
+        path = Path(str(c.fmu))
         md = read_model_description(str(path))
-        mds[comp], variables[comp] = md, {v.name: v for v in md.modelVariables}
-        comps[comp] = Component(name=comp, filename=path, modelDescription=md)
+        mds[c.name], variables[c.name] = md, {v.name: v for v in md.modelVariables}
+        comps[c.name] = Component(name=c.name, filename=path, modelDescription=md)
     own = [ModelVariable(name="time", type="Float64", causality="independent", variability="continuous",
                          description="Simulation time", unit="s")]
     mappings = {}
-    values_of = {ssp.PLANT: sc.plant, ssp.CONTROLLER: sc.controller, ssp.DISTURBANCE: sc.disturbance}
-    for comp in present:
-        for name, value in (values_of[comp] or {}).items():
-            v = variables[comp].get(name)
-            if v is None or comp in sc.foreign and v.causality != "parameter":
-                continue              # a foreign controller's sample_period: the master's, not the FMU's
-            if v.type not in _TYPE3:       # an Enumeration or String of a foreign FMU: its start value stays
-                if str(value) != str(sc.foreign[comp].variables[name].start):
-                    raise UserError(f"export-fmu: {comp}.{name} is {v.type}, which fmpy's container cannot map; "
-                                    f"leave it at its start value {sc.foreign[comp].variables[name].start!r}")
+    for c in system.components:
+        for name, value in c.values.items():
+            v = variables[c.name].get(name)
+            if v is None or not c.ours and v.causality != "parameter":
                 continue
-            cv = ModelVariable(name=f"{comp}.{name}", type=_TYPE3[v.type], causality="parameter",
+            if v.type not in _TYPE3:       # an Enumeration or String of another tool's FMU: its start value stays
+                start = c.info.variables[name].start
+                if str(value) != str(start):
+                    raise UserError(f"export-fmu: {c.name}.{name} is {v.type}, which fmpy's container cannot map; "
+                                    f"leave it at its start value {start!r}")
+                continue
+            cv = ModelVariable(name=f"{c.name}.{name}", type=_TYPE3[v.type], causality="parameter",
                                variability="fixed", initial="exact", description=v.description,
                                start=_start(value), unit=v.unit)
             own.append(cv)
-            mappings[cv] = [(comps[comp], v)]
+            mappings[cv] = [(comps[c.name], v)]
     outputs = []
-    exposed = _exposed(sc, mds)
-    for comp in present:
-        for name, shown in exposed[comp]:
-            v = variables[comp][name]
+    exposed = _exposed(system, mds)
+    for c in system.components:
+        for name, shown in exposed[c.name]:
+            v = variables[c.name][name]
             cv = ModelVariable(name=shown, type="Float64", causality="output", variability="continuous",
-                               description=f"{comp}.{name}: {v.description}", unit=v.unit)
+                               description=f"{c.name}.{name}: {v.description}", unit=v.unit)
             own.append(cv)
             outputs.append(cv)
-            mappings[cv] = [(comps[comp], v)]
+            mappings[cv] = [(comps[c.name], v)]
     connections = []
-    # the disturbance's connections last: it has no inputs, and the container applies every connection
-    # after every FMU stepped, so d(t) drives the plant over [t, t + h], as in our master
-    for a, ca, b, cb in _connections(sc):
+    for a, ca, b, cb in _connections(system):
         va, vb = variables[a][ca], variables[b][cb]
         connections.append(Connection(comps[a], [attrs.evolve(va, type=_TYPE3[va.type])],
                                       comps[b], [attrs.evolve(vb, type=_TYPE3[vb.type])]))
-    h = sc.Ts / ssp.fixed_substeps(sc)     # Ts / plant_substeps; finer for a fractional delay (t_k + d Ts)
-    n_samples = int(round(sc.experiment["stop_time"] / sc.Ts))
-    token = hashlib.sha256(repr((sorted((c, mds[c].guid) for c in mds), sorted(sc.plant.items()),
-                                 sorted(sc.controller.items()), sorted((sc.disturbance or {}).items()),
-                                 h)).encode()).hexdigest()[:32]
+    h = system.period / ssp.fixed_substeps(system)    # the fastest step; finer for a fractional delay
+    token = hashlib.sha256(repr((sorted((c, mds[c].guid) for c in mds),
+                                 *(sorted(c.values.items()) for c in system.components), h)).encode()).hexdigest()[:32]
+    what = ("Two-link SCARA arm (ScaraPlant) under discrete-time sliding mode control (DsmcController)"
+            if system.record == "arm" else f"{', '.join(c.name for c in system.components)}")
     md = ModelDescription(
         fmiVersion="3.0", modelName=MODEL_NAME, instantiationToken="{" + str(uuid.UUID(token)) + "}",
-        description=f"Two-link SCARA arm (ScaraPlant) under discrete-time sliding mode control "
-                    f"(DsmcController), closed loop, scenario {sc.name} (fmpy container FMU)",
+        description=f"{what}, closed loop, scenario {system.name} (fmpy container FMU)",
         generationTool="scara-cosim export-fmu (fmpy.container_fmu)", variableNamingConvention="structured",
         coSimulation=CoSimulation(modelIdentifier="container_fmu", fixedInternalStepSize=h, needsExecutionTool=True,
                                   canHandleVariableCommunicationStepSize=True),
-        defaultExperiment=DefaultExperiment(startTime="0.0", stopTime=repr(n_samples * sc.Ts), stepSize=repr(h)),
+        defaultExperiment=DefaultExperiment(startTime="0.0", stopTime=repr(system.n_periods * system.period),
+                                            stepSize=repr(h)),
         modelVariables=own)
     units: Dict[str, Any] = {}
     for m in mds.values():
@@ -165,10 +159,10 @@ def configuration(sc: Scenario, fmu_paths: Dict[str, Path]):
                          connections=connections, variableMappings=mappings)
 
 
-def _exposed(sc: Scenario, mds: Dict[str, Any]) -> Dict[str, List[Tuple[str, str]]]:
-    """Component -> (variable, container output name) of the outputs it shows: ours as EXPOSED; with a
-    foreign FMU every Real output of every component, ``role.name`` where two share a name."""
-    if not sc.is_foreign:
+def _exposed(system: System, mds: Dict[str, Any]) -> Dict[str, List[Tuple[str, str]]]:
+    """Component -> (variable, container output name) of the outputs it shows: our arm's as EXPOSED; any
+    other loop's every Real output of every component, ``component.name`` where two share a name."""
+    if system.record == "arm":
         return {c: [(n, n) for n in EXPOSED[c]] for c in mds}
     outs = {c: [v.name for v in md.modelVariables if v.causality == "output" and v.type in ("Real", "Float64")]
             for c, md in mds.items()}
@@ -179,45 +173,29 @@ def _exposed(sc: Scenario, mds: Dict[str, Any]) -> Dict[str, List[Tuple[str, str
     return {c: [(n, f"{c}.{n}" if count[n] > 1 else n) for n in names] for c, names in outs.items()}
 
 
-def _connections(sc: Scenario) -> Tuple[Tuple[str, str, str, str], ...]:
-    """The loop's connections, torque first (controller -> plant, then plant -> controller, then the
-    disturbance's: see the module's docstring)."""
-    if not sc.is_foreign:
-        return CONNECTIONS + (ssp.DISTURBANCE_CONNECTIONS if sc.disturbance is not None else ())
-    converted = [f"{k.dst_role}.{k.dst} = {k.src_role}.{k.src}" for k in sc.wiring.links if (k.a, k.b) != (1.0, 0.0)]
+def _connections(system: System) -> Tuple[Tuple[str, str, str, str], ...]:
+    """The system's connections in the order the container applies them: by their sources in the exchange
+    order (for the arm: the torques first, then the angles, then the disturbance's: see the docstring)."""
+    converted = [f"{k.dst}.{k.dst_var} = {k.src}.{k.src_var}" for k in system.links if not k.identity]
     if converted:
         raise UserError(f"export-fmu: fmpy's container FMU copies values along a connection unconverted, and "
                         f"{converted[0]} converts units; connect variables of equal units, or use export-ssp "
                         f"(its connections carry the conversion)")
-    order = {"controller": 0, "plant": 1, "disturbance": 2}
-    return tuple(sorted(ssp.connections(sc), key=lambda c: order[c[0]]))
+    order = {name: i for i, name in enumerate(system.exchange_order())}
+    return tuple(sorted(ssp.connections(system), key=lambda c: order[c[0]]))
 
 
-def export(sc: Scenario, out: Path, fmu_paths: Dict[str, Path]) -> Path:
-    """Write the closed loop of ``sc`` as one FMU to ``out`` (written whole; the same scenario and
-    FMUs give the same file, byte for byte).  ``fmu_paths``: model name -> FMU (FMI 2.0 or 3.0);
-    TorqueDisturbance is needed only for a scenario with a [disturbance] section."""
+def export(system: System, out: Path) -> Path:
+    """Write the closed loop of ``system`` (every component's FMU file given: ``System.with_fmus``; FMI 2.0 or
+    3.0) as one FMU to ``out`` (written whole; the same system and FMUs give the same file, byte for byte)."""
     from fmpy.container_fmu.cli import create_container_fmu
 
-    from scara_cosim.controller import variables as controller_vars
-    from scara_cosim.disturbance import variables as dist_vars
-    from scara_cosim.fmutools.fmu_files import open_fmu
-    from scara_cosim.plant import variables as plant_vars
+    from scara_cosim.cosim.master import open_file
 
     out = check_target(out)
-    required = {ssp.PLANT: plant_vars.ROWS.keys(), ssp.CONTROLLER: controller_vars.ROWS.keys(),
-                ssp.DISTURBANCE: dist_vars.ROWS.keys()}
-    for comp in ssp.components(sc):
-        model = ssp.MODELS[comp]
-        if comp in sc.foreign:
-            from scara_cosim.fmutools.fmu_files import open_foreign
-            open_foreign(Path(sc.foreign[comp].path), comp)        # loadable here, complete
-            continue
-        if model not in fmu_paths:
-            raise UserError(f"scenario {sc.name} has a [{comp}] section: export-fmu needs {model}.fmu "
-                            f"(build it with `scara-cosim build`)")
-        open_fmu(Path(fmu_paths[model]), model, required[comp])       # the right FMUs, complete
-    config = configuration(sc, fmu_paths)
+    for c in system.components:
+        open_file(c)                    # loadable here, complete; ours: the right FMUs
+    config = configuration(system)
     with tempfile.TemporaryDirectory(prefix="scara_container_") as tmp:
         work = Path(tmp) / "unzipped"
         work.mkdir()                              # create_container_fmu removes and recreates it
@@ -230,13 +208,13 @@ def export(sc: Scenario, out: Path, fmu_paths: Dict[str, Path]) -> Path:
     return out
 
 
-def nesting_warnings(fmu_paths: Dict[str, Path]) -> List[str]:
-    """One warning line when the FMUs to nest are FMI 2.0 (a host with logging on crashes at their first
-    message: see the module's docstring); none for FMI 3.0 FMUs."""
+def nesting_warnings(system: System) -> List[str]:
+    """One warning line when FMUs to nest are FMI 2.0 (a host with logging on crashes at their first message:
+    see the module's docstring); none for FMI 3.0 FMUs."""
     from fmpy import read_model_description
 
-    fmi2 = sorted(m for m in (ssp.MODELS[c] for c in (ssp.PLANT, ssp.CONTROLLER)) if m in fmu_paths
-                  and read_model_description(str(fmu_paths[m])).fmiVersion.startswith("2."))
+    fmi2 = sorted({c.info.model_name for c in system.components if c.fmu is not None
+                   and read_model_description(str(c.fmu)).fmiVersion.startswith("2.")})
     if not fmi2:
         return []
     return [f"{', '.join(fmi2)} are FMI 2.0 FMUs: fmpy's container hands a nested FMI 2.0 FMU a callback table "
@@ -245,15 +223,19 @@ def nesting_warnings(fmu_paths: Dict[str, Path]) -> List[str]:
             f"builds them; `scara-cosim build --fmi-version 3`)"]
 
 
-def warnings_for(sc: Scenario) -> List[str]:
-    """What the container does differently from our Gauss-Seidel run of ``sc`` (one line each)."""
-    from scara_cosim.controller import variables as controller_vars
-
-    if "controller" in sc.foreign:
-        return [] if not sc.wiring.feedthrough else [
+def warnings_for(system: System) -> List[str]:
+    """What the container does differently from our Gauss-Seidel run of ``system`` (one line each)."""
+    ctrl, plant = system.by_role("controller"), system.by_role("plant")
+    if ctrl is None or plant is None:
+        return []
+    if not ctrl.ours:
+        into = [k.src_var for k in system.links if k.dst == plant.name and k.src == ctrl.name]
+        feeds = bool(into) and ctrl.info.direct_feedthrough(into, ctrl.info.names("input"))
+        return [] if not feeds else [
             "the controller FMU declares direct feedthrough: the container's master is Jacobi-style, so each "
             "torque reaches the plant one sample late (the loop of master.algorithm = \"jacobi\")"]
-    if controller_vars.delay_fraction(sc.controller) > 0.0:     # outputs independent of the current inputs
+    from scara_cosim.controller import variables as controller_vars
+    if controller_vars.delay_fraction(ctrl.values) > 0.0:     # outputs independent of the current inputs
         return []
     return ["controller.computation_delay = false: the container's master is Jacobi-style, so each torque "
             "reaches the plant one sample late (the loop of master.algorithm = \"jacobi\" and of "

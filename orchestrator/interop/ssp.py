@@ -59,7 +59,6 @@ from pathlib import Path
 from typing import Any, Dict, Iterable, Mapping, Optional, Tuple, cast
 
 from scara_cosim import atomic
-from scara_cosim.cosim.scenario import Scenario
 from scara_cosim.errors import UserError
 from scara_cosim.interop.ssp_files import (
     NS as NS,
@@ -69,6 +68,7 @@ from scara_cosim.interop.ssp_files import (
     schema_dir as schema_dir,
     schema_problems as schema_problems,
 )
+from scara_cosim.system.model import Component, System
 
 SSD_NAME = "SystemStructure.ssd"
 PLANT, CONTROLLER, DISTURBANCE = "plant", "controller", "disturbance"   # component (instance) names
@@ -83,45 +83,22 @@ MASTER_NS = "urn:scara-cosim:ssp"
 
 
 
-# (start element, start connector, end element, end connector)
-CONNECTIONS: Tuple[Tuple[str, str, str, str], ...] = (
-    tuple((PLANT, n, CONTROLLER, n) for n in ("q1", "q2", "qd1", "qd2"))
-    + tuple((CONTROLLER, n, PLANT, n) for n in ("tau1", "tau2"))
-)
-# with a [disturbance] section: the third component drives the plant's disturbance inputs
-DISTURBANCE_CONNECTIONS: Tuple[Tuple[str, str, str, str], ...] = (
-    (DISTURBANCE, "d1", PLANT, "tau_dist1"), (DISTURBANCE, "d2", PLANT, "tau_dist2"))
+def connections(system: System) -> Tuple[Tuple[str, str, str, str], ...]:
+    """(start element, start connector, end element, end connector) of every connection of ``system``."""
+    return tuple((k.src, k.src_var, k.dst, k.dst_var) for k in system.links)
 
 
-def components(sc: Scenario) -> Tuple[str, ...]:
-    """The system's components for scenario ``sc``: plant and controller, and the disturbance if it has one."""
-    return (PLANT, CONTROLLER) + ((DISTURBANCE,) if sc.disturbance is not None else ())
+def transformations(system: System) -> Dict[Tuple[str, str, str, str], Tuple[float, float]]:
+    """The connections that transform their value: connection -> (factor, offset), end = factor * start + offset."""
+    return {(k.src, k.src_var, k.dst, k.dst_var): (k.factor, k.offset) for k in system.links if not k.identity}
 
 
-def connections(sc: Scenario) -> Tuple[Tuple[str, str, str, str], ...]:
-    """(start element, start connector, end element, end connector) of every connection of ``sc``'s system
-    (with a foreign FMU: its wiring, cosim/wiring.py)."""
-    if sc.is_foreign:
-        return tuple((k.src_role, k.src, k.dst_role, k.dst) for k in sc.wiring.links)
-    return CONNECTIONS + (DISTURBANCE_CONNECTIONS if sc.disturbance is not None else ())
+def source_name(c: Component) -> str:
+    """The FMU's name inside the package: resources/<Model>.fmu for ours, resources/<component>-<file> else."""
+    if c.ours:
+        return SOURCES.get(c.name, f"resources/{c.info.model_name}.fmu")
+    return f"resources/{c.name}-{Path(str(c.fmu)).name}"
 
-
-def transformations(sc: Scenario) -> Dict[Tuple[str, str, str, str], Tuple[float, float]]:
-    """The connections that convert units: connection -> (factor, offset), end = factor * start + offset."""
-    if not sc.is_foreign:
-        return {}
-    return {(k.src_role, k.src, k.dst_role, k.dst): (k.a, k.b) for k in sc.wiring.links if (k.a, k.b) != (1.0, 0.0)}
-
-# FMU variables that are not connectors of their component (inputs nobody drives; see above)
-UNEXPOSED: Dict[str, Tuple[str, ...]] = {PLANT: ("tau_dist1", "tau_dist2"), CONTROLLER: ()}
-
-
-def unexposed(sc: Scenario, comp: str) -> Tuple[str, ...]:
-    """The variables of component ``comp`` that are no connectors in ``sc``'s system: the plant's
-    disturbance inputs unless a TorqueDisturbance drives them."""
-    if comp == PLANT and sc.disturbance is not None:
-        return ()
-    return UNEXPOSED.get(comp, ())
 
 _BASE_UNITS = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
 _KIND = {"parameter": "parameter", "calculatedParameter": "calculatedParameter",
@@ -158,56 +135,62 @@ MAX_FIXED_SUBSTEPS = 1000
 _GRID_TOL = 1e-9      # |d - i / M| allowed, as cosim/fractional.points and the controller FMU (1e-9 Ts)
 
 
-def fixed_substeps(sc: Scenario) -> int:
-    """M: the steps per sample Ts of every FMU of a fixed-step system (libcosim, an SSP package) for ``sc``.
+def _delayed(system: System) -> Optional[Component]:
+    """The component whose results show at a fraction of its step (our controller's fractional delay)."""
+    return next((c for c in system.components if 0.0 < c.delay < 1.0), None)
 
-    Without a fractional delay (d = 0 or 1) it is experiment.plant_substeps = m (the controller steps
-    once per Ts).  With 0 < d < 1 the torque of sample k must reach the plant at t_k + d Ts, so every
-    FMU steps Ts / M, with M the smallest multiple of m (M <= MAX_FIXED_SUBSTEPS) for which d M is
-    whole (|d - i/M| <= 1e-9): the controller, stepped that finely, holds its output, takes sample k
-    at t_k and shows it from the communication point t_k + d Ts, and a Jacobi master passes it on
-    there, as our master does with plant_substeps = M.  UserError when no such M exists."""
-    from scara_cosim.controller import variables as controller_vars
 
-    m = int(sc.experiment["plant_substeps"])
-    if "controller" in sc.foreign:      # a foreign controller's delay is its own: stepped at Ts
+def fixed_substeps(system: System) -> int:
+    """M: the steps per period Ts of every FMU of a fixed-step system (libcosim, an SSP package) for ``system``.
+
+    Without a fractional delay it is the fastest component's steps per period m (the plant's substeps; the
+    controller steps once per Ts).  With a component delaying its result to t_k + d Ts, every FMU steps
+    Ts / M, with M the smallest multiple of m (M <= MAX_FIXED_SUBSTEPS) for which d M is whole
+    (|d - i/M| <= 1e-9): the controller, stepped that finely, holds its output, takes sample k at t_k and
+    shows it from the communication point t_k + d Ts, and a Jacobi master passes it on there, as our
+    master does with plant_substeps = M.  UserError when no such M exists."""
+    m = max(c.steps for c in system.components)
+    delayed = _delayed(system)
+    if delayed is None:
         return m
-    d = controller_vars.delay_fraction(sc.controller)
-    if not 0.0 < d < 1.0:
-        return m
+    d = delayed.delay
     for M in range(m, max(m, MAX_FIXED_SUBSTEPS) + 1, m):
         # t_k + d Ts must be a grid point strictly inside the sample (a d within the tolerance of 0 or
         # 1 would put it on t_k or t_(k+1), where the controller refuses the step that crosses it)
         if abs(d * M - round(d * M)) <= _GRID_TOL * M and 1 <= round(d * M) <= M - 1:
             return M
-    raise UserError(f"controller.delay_fraction = {d!r} (controller.Ts = {sc.Ts!r} s, experiment.plant_substeps "
-                    f"= {m}): a fixed-step system (libcosim, an SSP package) steps every FMU Ts / M and needs "
-                    f"d M whole and 0 < d M < M, with M a multiple of {m} up to {max(m, MAX_FIXED_SUBSTEPS)}, "
-                    f"and there is none; allowed: "
+    raise UserError(f"{delayed.name}.delay_fraction = {d!r} ({system.period_source} = {system.period!r} s, "
+                    f"experiment.plant_substeps = {m}): a fixed-step system (libcosim, an SSP package) steps every "
+                    f"FMU Ts / M and needs d M whole and 0 < d M < M, with M a multiple of {m} up to "
+                    f"{max(m, MAX_FIXED_SUBSTEPS)}, and there is none; allowed: "
                     f"d = i / M for such an M (e.g. 0.5, 0.25, 0.37), or run it with our master (engine fmpy)")
 
 
-def fixed_step_scenario(sc: Scenario) -> Scenario:
-    """``sc`` as a fixed-step system runs it: experiment.plant_substeps = ``fixed_substeps(sc)``
-    (``sc`` itself when that is its own)."""
+def fixed_step_system(system: System) -> System:
+    """``system`` as a fixed-step system runs it: its fastest components stepped ``fixed_substeps`` times per
+    period (the plant's substeps M; ``system`` itself when that is its own)."""
     import dataclasses
 
-    M = fixed_substeps(sc)
-    if M == sc.experiment["plant_substeps"]:
-        return sc
-    return dataclasses.replace(sc, experiment={**sc.experiment, "plant_substeps": M}, master=dict(sc.master),
-                               plant=dict(sc.plant), controller=dict(sc.controller), warnings=list(sc.warnings),
-                               disturbance=None if sc.disturbance is None else dict(sc.disturbance))
+    M = fixed_substeps(system)
+    m = max(c.steps for c in system.components)
+    if M == m:
+        return system
+    comps = tuple(dataclasses.replace(c, steps=M) if c.steps == m else c for c in system.components)
+    source = system.source
+    if source is not None and hasattr(source, "experiment"):
+        source = dataclasses.replace(source, experiment={**source.experiment, "plant_substeps": M})
+    return dataclasses.replace(system, components=comps, source=source)
 
 
 @dataclass(frozen=True)
 class Timing:
-    """The steps of a scenario in libcosim's integer nanoseconds."""
+    """The steps of a system in libcosim's integer nanoseconds."""
 
-    base_ns: int          # plant communication step Ts / M (M = fixed_substeps)
-    controller_ns: int    # the controller's step: Ts, or base_ns with a fractional delay
-    substeps: int         # M: plant steps per sample
-    n_samples: int        # controller samples to stop_time
+    base_ns: int          # the fastest component's step Ts / M (M = fixed_substeps)
+    period_ns: int        # Ts
+    substeps: int         # M: base steps per period
+    n_samples: int        # periods to the stop time
+    delayed: bool         # with a fractional delay every FMU steps base_ns
 
     @property
     def n_steps(self) -> int:
@@ -217,38 +200,41 @@ class Timing:
     def stop_ns(self) -> int:
         return self.n_steps * self.base_ns
 
+    def every(self, c: Component) -> int:
+        """Base steps per step of component ``c``."""
+        return 1 if self.delayed else self.substeps // c.steps
+
     @property
     def controller_every(self) -> int:
-        """Plant steps per controller step (M, or 1 with a fractional delay)."""
-        return self.controller_ns // self.base_ns
+        """Base steps per step of a component that steps once per period (1 with a fractional delay)."""
+        return 1 if self.delayed else self.substeps
 
 
-def timing(sc: Scenario) -> Timing:
-    """The scenario's steps in whole nanoseconds (``fixed_substeps`` of them per sample); UserError when
+def timing(system: System) -> Timing:
+    """The system's steps in whole nanoseconds (``fixed_substeps`` of them per period); UserError when
     libcosim cannot run them exactly."""
-    Ts, m = sc.Ts, sc.experiment["plant_substeps"]
-    M = fixed_substeps(sc)
+    Ts, m = system.period, max(c.steps for c in system.components)
+    M = fixed_substeps(system)
     ts_ns = nanoseconds(Ts)
+    what = system.period_source or "the sample period"
     if ts_ns is None:
-        raise UserError(f"controller.Ts = {Ts!r} s is not a whole number of nanoseconds: libcosim counts "
+        raise UserError(f"{what} = {Ts!r} s is not a whole number of nanoseconds: libcosim counts "
                         f"time in integer nanoseconds (allowed: a multiple of 1e-9 s)")
     if ts_ns % M:
         if M == m:
-            raise UserError(f"controller.Ts = {Ts!r} s / experiment.plant_substeps = {m} is not a whole number "
+            raise UserError(f"{what} = {Ts!r} s / experiment.plant_substeps = {m} is not a whole number "
                             f"of nanoseconds ({ts_ns} ns / {m}): libcosim counts time in integer nanoseconds "
                             f"(allowed: plant_substeps dividing {ts_ns})")
-        d = sc.controller["delay_fraction"]
-        raise UserError(f"controller.delay_fraction = {d!r}: libcosim must step every FMU Ts / {M} (controller.Ts "
+        d = cast(Component, _delayed(system)).delay
+        raise UserError(f"controller.delay_fraction = {d!r}: libcosim must step every FMU Ts / {M} ({what} "
                         f"= {Ts!r} s, experiment.plant_substeps = {m}) and {ts_ns} ns / {M} is not a whole number "
                         f"of nanoseconds (libcosim's time); allowed: a Ts whose nanoseconds {M} divides, or "
                         f"another d, or run it with our master (engine fmpy)")
-    base = ts_ns // M
-    return Timing(base, base if _fractional(sc) else ts_ns, M, int(round(sc.experiment["stop_time"] / Ts)))
-
-
-def _fractional(sc: Scenario) -> bool:
-    from scara_cosim.controller import variables as controller_vars
-    return "controller" not in sc.foreign and 0.0 < controller_vars.delay_fraction(sc.controller) < 1.0
+    for c in system.components:
+        if M % c.steps:
+            raise UserError(f"{c.name} steps {c.steps} times per period, which does not divide the {M} steps of "
+                            f"the fixed-step grid")
+    return Timing(ts_ns // M, ts_ns, M, system.n_periods, _delayed(system) is not None)
 
 
 # -- the .ssd ------------------------------------------------------------------
@@ -279,58 +265,61 @@ def _version() -> str:
         return "0"
 
 
-def system_structure(sc: Scenario, model_descriptions: Dict[str, Any],
+def system_structure(system: System, model_descriptions: Dict[str, Any],
                      sources: Optional[Dict[str, str]] = None,
                      omit: Optional[Mapping[str, Iterable[str]]] = None) -> bytes:
-    """The SystemStructure.ssd text for scenario ``sc``.
+    """The SystemStructure.ssd text for ``system``.
 
-    ``model_descriptions``: component name ("plant", "controller") -> fmpy
-    ModelDescription of its FMU (connectors and units are taken from them).
-    ``sources``: component name -> FMU URI relative to the .ssd (default: resources/<Model>.fmu).
-    ``omit``: component name -> variables of a foreign FMU written neither as connectors nor as
-    parameters (they keep the FMU's start values)."""
+    ``model_descriptions``: component name -> fmpy ModelDescription of its FMU (connectors and units are
+    taken from them).  ``sources``: component name -> FMU URI relative to the .ssd (default: ``source_name``).
+    ``omit``: component name -> variables written neither as connectors nor as parameters (they keep the
+    FMU's start values).  An input that no connection drives is no connector either (SSP lets a component
+    expose a subset of its FMU's variables)."""
     from lxml import etree
 
-    sources = dict(SOURCES if sources is None else sources)
-    values = {PLANT: sc.plant, CONTROLLER: sc.controller, DISTURBANCE: sc.disturbance}
-    m = fixed_substeps(sc)               # plant_substeps, or finer for a fractional delay
-    frac = _fractional(sc)
-    n_samples = int(round(sc.experiment["stop_time"] / sc.Ts))
-    stop = n_samples * sc.Ts
-    ts_ns = nanoseconds(sc.Ts)
-    exact = ts_ns is not None and ts_ns % m == 0
-    base = osp_seconds(cast(int, ts_ns) // m) if exact else sc.Ts / m
-    ctrl = base if frac else osp_seconds(cast(int, ts_ns)) if exact else sc.Ts
-    hints = {PLANT: base, CONTROLLER: ctrl, DISTURBANCE: base}
+    sources = {c.name: source_name(c) for c in system.components} if sources is None else dict(sources)
+    M = fixed_substeps(system)               # the fastest steps, or finer for a fractional delay
+    delayed = _delayed(system) is not None
+    stop = system.n_periods * system.period
+    ts_ns = nanoseconds(system.period)
+    hints: Dict[str, float] = {}
+    for c in system.components:
+        n = M if delayed or c.steps == max(x.steps for x in system.components) else c.steps
+        exact = ts_ns is not None and ts_ns % n == 0
+        hints[c.name] = osp_seconds(cast(int, ts_ns) // n) if exact else system.period / n
+    base = min(hints.values())
 
     E = etree.Element
     S = etree.SubElement
     root = E(_tag("ssd", "SystemStructureDescription"), nsmap=dict(NS))
     root.set("version", "1.0")
-    root.set("name", sc.name)
-    if sc.experiment.get("description"):
-        root.set("description", sc.experiment["description"])
+    root.set("name", system.name)
+    description = getattr(system.source, "experiment", {}).get("description") if system.source is not None else ""
+    if description:
+        root.set("description", description)
     root.set("generationTool", f"scara-cosim {_version()}")
 
-    system = S(root, _tag("ssd", "System"), name="scara")
-    system.set("description", "Two-link SCARA arm (ScaraPlant) under discrete-time sliding mode control "
-                              "(DsmcController) sampled at Ts = controller.Ts")
-    elements = S(system, _tag("ssd", "Elements"))
+    if system.record == "arm":
+        el_system = S(root, _tag("ssd", "System"), name="scara")
+        el_system.set("description", "Two-link SCARA arm (ScaraPlant) under discrete-time sliding mode control "
+                                     "(DsmcController) sampled at Ts = controller.Ts")
+    else:
+        el_system = S(root, _tag("ssd", "System"), name="system")
+        el_system.set("description", f"{len(system.components)} components sampled at Ts = {system.period!r} s "
+                                     f"({system.period_source})")
+    elements = S(el_system, _tag("ssd", "Elements"))
     units_used: Dict[str, Any] = {}
-    enums_used: Dict[str, Any] = {}      # a foreign FMU's enumeration types, by name (ssd:Enumerations)
-    driven = {(b, cb) for _, _, b, cb in connections(sc)}
-    for comp in components(sc):
-        md = model_descriptions[comp]
-        foreign = comp in sc.foreign
-        if md.modelName != MODELS[comp] and not foreign:
-            raise UserError(f"component {comp} needs a {MODELS[comp]} FMU, got {md.modelName!r}")
-        # a foreign FMU's inputs that nothing drives are no connectors (as our plant's disturbance inputs)
-        left_out = set((omit or {}).get(comp, ())) if foreign else set()
-        undriven = {v.name for v in md.modelVariables if v.causality == "input" and (comp, v.name) not in driven}
-        hidden = left_out | (undriven if foreign else set(unexposed(sc, comp)))
+    enums_used: Dict[str, Any] = {}      # enumeration types, by name (ssd:Enumerations)
+    driven = {(b, cb) for _, _, b, cb in connections(system)}
+    for comp in system.components:
+        name = comp.name
+        md = model_descriptions[name]
+        left_out = set((omit or {}).get(name, ()))
+        undriven = {v.name for v in md.modelVariables if v.causality == "input" and (name, v.name) not in driven}
+        hidden = left_out | undriven
         for u in md.unitDefinitions:
             units_used.setdefault(u.name, u)
-        el = S(elements, _tag("ssd", "Component"), name=comp, type=FMU_MIME, source=sources[comp])
+        el = S(elements, _tag("ssd", "Component"), name=name, type=FMU_MIME, source=sources[name])
         el.set("description", md.description or "")
         conns = S(el, _tag("ssd", "Connectors"))
         by_name = {}
@@ -354,17 +343,17 @@ def system_structure(sc: Scenario, model_descriptions: Dict[str, Any],
         binding = S(bindings, _tag("ssd", "ParameterBinding"))
         pvalues = S(binding, _tag("ssd", "ParameterValues"))
         # one name for every component's set: Ecos applies only the sets of the one name it is given
-        pset = S(pvalues, _tag("ssv", "ParameterSet"), version="1.0", name=sc.name)
+        pset = S(pvalues, _tag("ssv", "ParameterSet"), version="1.0", name=system.name)
         params = S(pset, _tag("ssv", "Parameters"))
         set_units = set()
-        for name, value in cast(Dict[str, Any], values[comp]).items():
-            v = by_name.get(name)
-            if foreign and (v is None or v.causality != "parameter" or name in left_out):
-                continue              # a foreign controller's sample_period: the master's, not the FMU's
-            if v is None or v.causality != "parameter":
-                raise UserError(f"{comp} parameter {name!r} is not a parameter of {MODELS[comp]}.fmu: "
-                                f"rebuild the FMUs with 'scara-cosim build'")
-            p = S(params, _tag("ssv", "Parameter"), name=name)
+        for pname, value in comp.values.items():
+            v = by_name.get(pname)
+            if v is None or v.causality != "parameter" or pname in left_out:
+                if comp.ours:
+                    raise UserError(f"{name} parameter {pname!r} is not a parameter of {comp.info.model_name}.fmu: "
+                                    f"rebuild the FMUs with 'scara-cosim build'")
+                continue
+            p = S(params, _tag("ssv", "Parameter"), name=pname)
             if v.type == "Enumeration":
                 items = {int(i.value): i.name for i in (v.declaredType.items if v.declaredType else [])}
                 value = items.get(int(value), value)
@@ -375,22 +364,22 @@ def system_structure(sc: Scenario, model_descriptions: Dict[str, Any],
         if set_units:
             _units(S(pset, _tag("ssv", "Units")), [units_used[u] for u in sorted(set_units)])
         ann = S(S(el, _tag("ssd", "Annotations")), _tag("ssc", "Annotation"), type=OSP_ANNOTATION)
-        S(ann, _tag("osp", "StepSizeHint"), value=_fmt_real(hints[comp]))
+        S(ann, _tag("osp", "StepSizeHint"), value=_fmt_real(hints[name]))
 
-    wires = S(system, _tag("ssd", "Connections"))
-    linear = transformations(sc)
-    for a, ca, b, cb in connections(sc):
+    wires = S(el_system, _tag("ssd", "Connections"))
+    linear = transformations(system)
+    for a, ca, b, cb in connections(system):
         wire = S(wires, _tag("ssd", "Connection"), startElement=a, startConnector=ca,
                  endElement=b, endConnector=cb)
-        if (a, ca, b, cb) in linear:       # unit conversion between the two ends' declared units
+        if (a, ca, b, cb) in linear:       # a unit conversion between the two ends' declared units
             f, o = linear[(a, ca, b, cb)]
             S(wire, _tag("ssc", "LinearTransformation"), factor=_fmt_real(f), offset=_fmt_real(o))
 
     if enums_used:
         enums = S(root, _tag("ssd", "Enumerations"))
-        for name in sorted(enums_used):
-            enum = S(enums, _tag("ssc", "Enumeration"), name=name)
-            for item in enums_used[name].items:
+        for ename in sorted(enums_used):
+            enum = S(enums, _tag("ssc", "Enumeration"), name=ename)
+            for item in enums_used[ename].items:
                 S(enum, _tag("ssc", "Item"), name=item.name, value=str(int(item.value)))
     if units_used:
         _units(S(root, _tag("ssd", "Units")), [units_used[n] for n in sorted(units_used)])
@@ -400,10 +389,10 @@ def system_structure(sc: Scenario, model_descriptions: Dict[str, Any],
     ann = S(anns, _tag("ssc", "Annotation"), type=OSP_ANNOTATION)
     alg = S(ann, _tag("osp", "Algorithm"))
     S(alg, _tag("osp", "FixedStepAlgorithm"), baseStepSize=_fmt_real(base), numWorkerThreads="1")
-    if sc.master["algorithm"] != "gauss-seidel":     # our master's algorithm, for `run` of the package
+    if system.algorithm != "gauss-seidel":     # our master's algorithm, for `run` of the package
         own = S(anns, _tag("ssc", "Annotation"), type=MASTER_ANNOTATION)
         etree.SubElement(own, f"{{{MASTER_NS}}}Master", nsmap={"scara": MASTER_NS},
-                         algorithm=sc.master["algorithm"])
+                         algorithm=system.algorithm)
 
     etree.indent(root, space="  ")
     return etree.tostring(root, xml_declaration=True, encoding="UTF-8", pretty_print=True)
@@ -428,35 +417,20 @@ def _units(parent, units: Iterable[Any]) -> None:
             b.set("offset", _fmt_real(bu.offset))
 
 
-def export(sc: Scenario, out: Path, fmu_paths: Dict[str, Path],
-           omit: Optional[Mapping[str, Iterable[str]]] = None) -> Path:
-    """Write the SSP package of scenario ``sc`` to ``out`` with the FMUs at ``fmu_paths``
-    (model name -> path, e.g. ``fmu_files.default_paths()``); ``omit`` as in ``system_structure``.
-    Returns ``out``."""
-    from scara_cosim.controller import variables as controller_vars
-    from scara_cosim.disturbance import variables as dist_vars
-    from scara_cosim.fmutools.fmu_files import open_fmu
-    from scara_cosim.plant import variables as plant_vars
+def export(system: System, out: Path, omit: Optional[Mapping[str, Iterable[str]]] = None) -> Path:
+    """Write the SSP package of ``system`` (every component's FMU file given: ``System.with_fmus``) to ``out``;
+    ``omit`` as in ``system_structure``.  Returns ``out``."""
+    from scara_cosim.cosim.master import open_file
 
     out = check_target(out)
-    required = {PLANT: plant_vars.ROWS.keys(), CONTROLLER: controller_vars.ROWS.keys(),
-                DISTURBANCE: dist_vars.ROWS.keys()}
-    mds, blobs = {}, {}
-    sources = dict(SOURCES)
-    for comp in components(sc):
-        model = MODELS[comp]
-        if comp in sc.foreign:             # an FMU of another tool: its own file, under its own name
-            from scara_cosim.fmutools.fmu_files import open_foreign
-            path = Path(sc.foreign[comp].path)
-            fmu = open_foreign(path, comp)
-            sources[comp] = f"resources/{comp}-{path.name}"
-        else:
-            path = Path(fmu_paths[model])
-            fmu = open_fmu(path, model, required[comp])
+    mds, blobs, sources = {}, {}, {}
+    for comp in system.components:
+        fmu = open_file(comp)
         require_fmi2(fmu, "an SSP package (fmpy's simulate_ssp and libcosim 0.11 load FMI 2.0 FMUs)")
-        mds[comp] = fmu.model_description
-        blobs[sources[comp]] = path.read_bytes()
-    ssd = system_structure(sc, mds, sources, omit)
+        sources[comp.name] = source_name(comp)
+        mds[comp.name] = fmu.model_description
+        blobs[sources[comp.name]] = Path(str(comp.fmu)).read_bytes()
+    ssd = system_structure(system, mds, sources, omit)
     problems = schema_problems(ssd)
     if problems:    # a bug here, not bad input
         raise RuntimeError("the generated SystemStructure.ssd violates the SSP 1.0 schema: " + problems[0])

@@ -124,17 +124,16 @@ def bisect(run: Callable[[scenario.Scenario], str], base: Dict[str, Dict[str, An
 def limit_points(fmu_dir: Path, base_sc: scenario.Scenario, fractions: Sequence[float], steps: int,
                  progress: Callable[[str], None]) -> List[Dict[str, Any]]:
     """Every law at every d of ``fractions``: the bisection rows."""
-    from scara_cosim.cosim import runner
-    from scara_cosim.cosim.master import Master
+    from scara_cosim import engines
 
     base = json.loads(json.dumps(base_sc.as_dict()))
     base["plant"]["integrator"] = 0                 # the continuous setup, Gauss-Seidel
     base["master"]["algorithm"] = "gauss-seidel"
     c = base["controller"]
     rows = []
-    with Master(fmu_dir / "ScaraPlant.fmu", fmu_dir / "DsmcController.fmu", echo=lambda line: None) as master:
+    with engines.Session("fmpy", fmu_dir) as session:
         def run(sc):
-            s = runner.simulate(sc, None, master)
+            s = session.simulate(sc, None)
             if not s["complete"] and s["stop_reason"] == "fmu_error":
                 return "failed"
             return s["outcome"]

@@ -26,7 +26,7 @@ def energy_check(plant_fmu: Path, stop_time: float = STOP_TIME) -> Dict[str, Any
     """Run the check; returns the time series and the verdict (energies in J, times in s)."""
     from fmpy import simulate_fmu
 
-    from scara_cosim.cosim.master import deferred_interrupts, interrupt_pending
+    from scara_cosim.cosim.interrupts import deferred_interrupts, interrupt_pending
     from scara_cosim.fmutools.fmu_files import open_fmu
     from scara_cosim.plant import variables
 

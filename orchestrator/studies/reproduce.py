@@ -43,21 +43,21 @@ def _init_worker(plant_fmu: str, ctrl_fmu: str) -> None:
     starts.  The parent forwards Ctrl-C to the workers, so this holds however it was sent."""
     import signal
 
-    from scara_cosim.cosim import master
-    signal.signal(signal.SIGINT, master.note_sigint)    # first: a forked worker has it from birth anyway
+    from scara_cosim.cosim import interrupts
+    signal.signal(signal.SIGINT, interrupts.note_sigint)    # first: a forked worker has it from birth anyway
     from scara_cosim.studies import sweep
     sweep._init_worker(plant_fmu, ctrl_fmu, True)
 
 
 def _run_one(sc: scenario.Scenario, folder: str) -> Dict[str, Any]:
     """Worker: one scenario in one setup, with its figures."""
-    from scara_cosim.cosim import master, runner
+    from scara_cosim.cosim import interrupts
     from scara_cosim.plots import run_figures
     from scara_cosim.studies import sweep
-    if master.interrupt_pending():
+    if interrupts.interrupt_pending():
         raise KeyboardInterrupt
     sweep._test_hold_hook(Path(folder).name)          # tests only (no effect unless its variable is set)
-    summary = runner.simulate(sc, Path(folder), sweep._master())
+    summary = sweep._session().simulate(sc, Path(folder))
     if summary["rows"] > 1:
         run_figures.plot_folder(Path(folder))
     return summary
@@ -89,7 +89,7 @@ def reproduce(out: Path, stop_time: Optional[float], workers: int, fmus: Tuple[s
     run that fails, stops the other runs at their next plant step; the runs that finished
     keep their folders, and no report or table is written (an older one is removed first)."""
     from scara_cosim.controller import variables as controller_vars
-    from scara_cosim.cosim import master, runner
+    from scara_cosim.cosim import interrupts, runner
     from scara_cosim.fmutools.fmu_files import open_fmu
     from scara_cosim.plant import variables as plant_vars
     from scara_cosim.plots import analysis_figures, energy_figure
@@ -116,7 +116,7 @@ def reproduce(out: Path, stop_time: Optional[float], workers: int, fmus: Tuple[s
     try:
         # the workers are forked during the first submit: with Ctrl-C deferred, they are born with the
         # deferring handler (and with sweep imported), so no Ctrl-C reaches one before _init_worker ran
-        with master.deferred_interrupts():
+        with interrupts.deferred_interrupts():
             futs = {pool.submit(_run_one, scs[(name, setup)], str(runs_dir / f"{name}-{setup}")): (name, setup)
                     for name, setup in tasks}
         for fut in as_completed(futs):

@@ -1,7 +1,7 @@
 """Many co-simulations of one base scenario with overrides, measured for the robustness studies.
 
-Each run goes through one reused Master (the three FMUs; instances reset between runs) and
-the same ResultSink and classifier as ``scara-cosim run``.  What a study needs beyond the
+Each run goes through one engine session (the three FMUs; instances reset between runs) and
+the same result table and judge as ``scara-cosim run``.  What a study needs beyond the
 summary is measured here from the run's own rows: per-joint tail maxima of |s| and |e|, the
 fraction of tail samples outside the boundary layer, sign changes of s per sample, and the
 largest acceleration J(q)^-1 d that the disturbance torque d gives over the tail.
@@ -16,11 +16,13 @@ from typing import Any, Callable, Dict, Iterable, List, Optional
 
 import numpy as np
 
-from scara_cosim.cosim import classify, results, scenario
-from scara_cosim.cosim.master import COLUMNS, Master
+from scara_cosim import engines
+from scara_cosim.cosim import classify, runner, scenario
+from scara_cosim.cosim.columns import ColumnStore
 from scara_cosim.cosim.scenario import Scenario
 from scara_cosim.errors import UserError
 from scara_cosim.plant import dynamics, variables as plant_vars
+from scara_cosim.system.arm import COLUMNS
 
 C = {name: i for i, name in enumerate(COLUMNS)}
 
@@ -40,16 +42,13 @@ class Measured:
 
 
 class Runner:
-    """Runs of ``base`` with overrides, one Master for all of them."""
+    """Runs of scenarios with overrides, one engine session for all of them."""
 
     def __init__(self, fmu_dir: Path, echo: Callable[[str], None] = lambda line: None) -> None:
-        from scara_cosim.fmutools.fmu_files import default_paths
-        paths = default_paths(fmu_dir)
-        self.master = Master(paths["ScaraPlant"], paths["DsmcController"], echo=echo,
-                             disturbance_fmu=paths["TorqueDisturbance"])
+        self.session = engines.Session("fmpy", fmu_dir, echo)
 
     def close(self) -> None:
-        self.master.close()
+        self.session.close()
 
     def __enter__(self) -> "Runner":
         return self
@@ -59,23 +58,13 @@ class Runner:
 
     def run(self, sc: Scenario, keep_rows: bool = False) -> Measured:
         """Co-simulate ``sc``; the study's measurements of its tail."""
-        rows: List[np.ndarray] = []
-        sink = results.ResultSink(None, sc.experiment["stop_time"])
-
-        def both(t, y, u):
-            rows.append(np.concatenate(([t], np.ctypeslib.as_array(y), np.ctypeslib.as_array(u))))
-            return sink(t, y, u)
-
-        info = self.master.run(sc, both)
-        if info.stop_reason == "fmu_error":
-            raise UserError(f"a study run failed: {info.message}")
-        sink.finish(info.completed)
-        if not info.completed:
-            sink.tail_of_early_stop()
-        data = np.array(rows)
-        c = sc.controller
-        outcome = classify.classify(sink.stats, c["phi"], sc.Ts, sink.t_diverged is not None, c["ref_omega"])
-        return measure(sc, data, outcome, info.completed, keep_rows)
+        system = self.session.prepare(sc)
+        store = ColumnStore(COLUMNS, runner.rows(system))
+        summary = self.session.simulate(system, None, store=store, prepared=True)
+        if summary["stop_reason"] == "fmu_error":
+            raise UserError(f"a study run failed: {summary['message']}")
+        data = np.array(store.table())
+        return measure(sc, data, summary["outcome"], summary["stop_reason"] == "completed", keep_rows)
 
 
 def measure(sc: Scenario, data: np.ndarray, outcome: str, completed: bool, keep_rows: bool = False) -> Measured:

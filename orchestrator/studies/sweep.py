@@ -61,7 +61,7 @@ def disturbance_beside(ctrl_fmu: str) -> Optional[str]:
 
 def _init_worker(plant_fmu: str, ctrl_fmu: str, reuse: bool, dist_fmu: Optional[str] = None) -> None:
     _WORKER.update(plant=plant_fmu, ctrl=ctrl_fmu, dist=dist_fmu or disturbance_beside(ctrl_fmu),
-                   reuse=reuse, master=None)
+                   reuse=reuse, session=None)
 
 
 def _init_pool_worker(plant_fmu: str, ctrl_fmu: str, reuse: bool) -> None:
@@ -73,33 +73,19 @@ def _init_pool_worker(plant_fmu: str, ctrl_fmu: str, reuse: bool) -> None:
     _init_worker(plant_fmu, ctrl_fmu, reuse)
 
 
-def _master():
-    from scara_cosim.cosim.master import Master
-    if _WORKER.get("master") is None or not _WORKER.get("reuse", True):
-        if _WORKER.get("master") is not None:
-            _WORKER["master"].close()
-        dist = _WORKER.get("dist")
-        _WORKER["master"] = Master(Path(_WORKER["plant"]), Path(_WORKER["ctrl"]), echo=lambda line: None,
-                                   disturbance_fmu=Path(dist) if dist else None)
-    return _WORKER["master"]
-
-
-def _foreign_master(sc: scenario.Scenario):
-    """The worker's master for a loop with a foreign FMU (reused while the FMU files stay the same);
-    our own FMUs of the loop are the worker's."""
-    from scara_cosim.cosim.foreign_master import ForeignMaster
-    paths = {"plant": _WORKER["plant"], "controller": _WORKER["ctrl"]}
-    if sc.disturbance is not None:
-        paths["disturbance"] = _WORKER.get("dist") or ""
-    paths.update({role: str(info.path) for role, info in sc.foreign.items()})
-    key = tuple(sorted(paths.items()))
-    if _WORKER.get("foreign_key") != key or not _WORKER.get("reuse", True):
-        if _WORKER.get("foreign") is not None:
-            _WORKER["foreign"].close()
-        _WORKER["foreign"] = None
-        _WORKER["foreign"] = ForeignMaster({r: Path(p) for r, p in paths.items()}, echo=lambda line: None)
-        _WORKER["foreign_key"] = key
-    return _WORKER["foreign"]
+def _session() -> Any:
+    """The worker's engine session: our FMUs as the worker was given them; its master reused while the
+    components stay the same FMUs (and ``reuse`` is on)."""
+    from scara_cosim import engines
+    if not _WORKER.get("reuse", True) and _WORKER.get("session") is not None:
+        _WORKER["session"].close()
+        _WORKER["session"] = None
+    if _WORKER.get("session") is None:
+        paths = {"ScaraPlant": Path(_WORKER["plant"]), "DsmcController": Path(_WORKER["ctrl"])}
+        if _WORKER.get("dist"):
+            paths["TorqueDisturbance"] = Path(_WORKER["dist"])
+        _WORKER["session"] = engines.Session("fmpy", paths=paths)
+    return _WORKER["session"]
 
 
 def _test_kill_hook(cell_id: int) -> None:
@@ -126,14 +112,13 @@ def _test_hold_hook(name: str) -> None:
 
 def run_cell(base: Dict[str, Dict[str, Any]], cell: Dict[str, Any]) -> Dict[str, Any]:
     """Co-simulate one cell in this process; the row for sweep.csv (never raises for a bad cell)."""
-    from scara_cosim.cosim import runner
     _test_kill_hook(cell["id"])
     _test_hold_hook(f"cell-{cell['id']}")
     row: Dict[str, Any] = {"id": cell["id"], **cell["values"]}
     t0 = time.perf_counter()
     try:
         sc = scenario.resolve(cell_data(base, cell["values"]))
-        summary = runner.simulate(sc, None, _foreign_master(sc) if sc.is_foreign else _master())
+        summary = _session().simulate(sc, None)
         if summary["stop_reason"] == "fmu_error":
             row.update(outcome="", status="failed", error=summary["message"][:300])
         else:
@@ -187,8 +172,8 @@ def _run_cell_dask(base, cell, fmus, foreign_fmus=None) -> Dict[str, Any]:
     with lock:
         dist = paths[2] if len(paths) > 2 else None
         if (_WORKER.get("plant"), _WORKER.get("ctrl"), _WORKER.get("dist")) != (paths[0], paths[1], dist):
-            if _WORKER.get("master") is not None:
-                _WORKER["master"].close()
+            if _WORKER.get("session") is not None:
+                _WORKER["session"].close()
             _init_worker(paths[0], paths[1], True, dist)
         return run_cell(base, cell)
 
@@ -446,18 +431,12 @@ def sweep(folder: Optional[Path], axes: Sequence[Axis], base_sc: scenario.Scenar
     scenario's or 20000 samples, the longer).
     ``refine``: LEVELS of adaptive refinement of a two-axis grid (studies/refine.py; None: every cell).
     FMUs that cannot be used are refused (UserError) before the folder is touched."""
-    from scara_cosim.cosim.master import Master
+    from scara_cosim import engines
     from scara_cosim.studies import adaptive_stop as adaptive
-    dist = Path(fmus[1]).parent / "TorqueDisturbance.fmu" if base_sc.disturbance is not None else None
-    if base_sc.is_foreign:
-        from scara_cosim.cosim.foreign_master import ForeignMaster
-        paths = {"plant": Path(fmus[0]), "controller": Path(fmus[1])}
-        if dist is not None:
-            paths["disturbance"] = dist
-        paths.update({role: info.path for role, info in base_sc.foreign.items()})
-        ForeignMaster(paths, echo=lambda line: None).close()
-    else:
-        Master(Path(fmus[0]), Path(fmus[1]), echo=lambda line: None, disturbance_fmu=dist).close()
+    paths = {"ScaraPlant": Path(fmus[0]), "DsmcController": Path(fmus[1]),
+             "TorqueDisturbance": Path(fmus[1]).parent / "TorqueDisturbance.fmu"}
+    with engines.Session("fmpy", paths=paths) as probe:     # every FMU opened and instantiated: refused here
+        probe._open(probe.prepare(base_sc))
     base = _jsonable(base_sc.as_dict())
     stop_rule = {"adaptive": bool(adaptive_stop), "factor": adaptive.FACTOR,
                  "max_stop_time": max_stop_time if max_stop_time is not None else

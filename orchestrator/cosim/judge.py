@@ -1,0 +1,159 @@
+"""The outcome of a run, judged on the signals its system names (``System.outcome``), row by row and chunk by chunk.
+
+* "sliding" (our controller: it outputs s): cosim/classify.py's rules on s1, s2 and e1, e2, with the
+  divergence bounds on the joint angles and s checked at every row;
+* "tracking" (any other controller): cosim/tracking.py's rules on the tracking error and the commands at
+  the sample instants, with the angles' bound and finite commands checked at every row;
+* "none": no outcome of a loop: a run is completed or failed.
+
+A judge sees every row (``bad(row)``: the run stops at a bound), every flushed chunk of rows (``update``),
+and gives the outcome with the figures it was decided on (``figures``); after a run that stopped early it
+recomputes its tail statistics over the last 20 % of what ran (``retail``).
+"""
+from __future__ import annotations
+
+import math
+from array import array
+from typing import Any, Dict, Optional
+
+import numpy as np
+
+from scara_cosim.cosim import classify, tracking
+from scara_cosim.system.model import Signal, System
+
+
+def _col(system: System, sig: Signal) -> int:
+    """The row index (after time) of the signal's column."""
+    for i, c in enumerate(system.columns):
+        if c.kind == "output" and c.component == sig.component and c.variable == sig.variable:
+            return i
+    raise ValueError(f"the outcome signal {sig.component}.{sig.variable} is not a column of {system.name}")
+
+
+class Judge:
+    """No outcome of a loop: completed or failed."""
+
+    rule = "none"
+
+    def __init__(self, system: System, rows_per_period: int):
+        self.stop_time = system.stop_time
+        self.Ts = system.period
+        self.rows_per_period = rows_per_period
+        self.max_tau = 0.0
+
+    def bad(self, row: Any) -> bool:
+        """True when the row passes a divergence bound (the run stops there)."""
+        return False
+
+    def update(self, block: np.ndarray) -> None:
+        """Add a chunk of rows (time first)."""
+
+    def retail(self, data: Optional[np.ndarray], t_end: float) -> None:
+        """The tail statistics again, over the last 20 % of a run that ended at ``t_end`` [s] (``data``: its
+        rows from the tail's start on, time first; None when none are kept)."""
+
+    def figures(self, diverged: bool) -> Dict[str, Any]:
+        """The outcome and the figures it was decided on (summary.json's keys)."""
+        return {"outcome": "completed", "outcome_rule": "none (no loop's outcome: completed or failed)"}
+
+    def t_tail(self, t_end: float) -> float:
+        """Where the tail of a run ending at ``t_end`` [s] starts."""
+        return (1 - classify.TAIL) * t_end
+
+
+class Sliding(Judge):
+    """Our controller's sliding variables (cosim/classify.py)."""
+
+    rule = "sliding"
+
+    def __init__(self, system: System, rows_per_period: int):
+        super().__init__(system, rows_per_period)
+        o = system.outcome
+        (self.q1, a1, b1), (self.q2, a2, b2) = ((_col(system, s), s.factor, s.offset) for s in o.tracked)
+        self.plain = (a1, b1, a2, b2) == (1.0, 0.0, 1.0, 0.0)
+        self.ab = (a1, b1, a2, b2)
+        self.s1, self.s2 = (_col(system, s) for s in o.sliding)
+        self.e = [_col(system, s) for s in o.errors]
+        self.tau = [_col(system, s) for s in o.commands]
+        self.phi, self.omega = o.phi, o.omega
+        self.stats = self._stats(self.stop_time)
+
+    @staticmethod
+    def _stats(t_end: float) -> classify.TailStats:
+        return classify.TailStats(t_tail=(1 - classify.TAIL) * t_end, t_mid=(1 - classify.TAIL / 2) * t_end)
+
+    def bad(self, row: Any) -> bool:
+        if self.plain:
+            return classify.out_of_bounds(row[self.q1], row[self.q2], row[self.s1], row[self.s2])
+        a1, b1, a2, b2 = self.ab
+        return classify.out_of_bounds(a1 * row[self.q1] + b1, a2 * row[self.q2] + b2, row[self.s1], row[self.s2])
+
+    def update(self, block: np.ndarray) -> None:
+        self._update(self.stats, block)
+        taus = np.abs(block[:, [1 + i for i in self.tau]])
+        self.max_tau = max(self.max_tau, float(np.nanmax(taus)) if np.isfinite(taus).any() else np.inf)
+
+    def _update(self, stats: classify.TailStats, block: np.ndarray) -> None:
+        e1, e2 = (block[:, 1 + i] for i in self.e)
+        stats.update(block[:, 0], (e1, e2), (block[:, 1 + self.s1], block[:, 1 + self.s2]))
+
+    def retail(self, data: Optional[np.ndarray], t_end: float) -> None:
+        stats = self._stats(t_end)
+        if data is not None and data.size:
+            self._update(stats, data)
+        self.stats = stats
+
+    def figures(self, diverged: bool) -> Dict[str, Any]:
+        st = self.stats
+        return {"outcome": classify.classify(st, self.phi, self.Ts, diverged, self.omega),
+                "outcome_rule": "sliding (our controller's s)",
+                "max_abs_e_tail": st.max_e, "max_abs_s_tail": st.max_s, "max_abs_tau": self.max_tau,
+                "sign_changes_tail": dict(st.sign_changes), "thresholds": classify.thresholds()}
+
+
+class Tracking(Judge):
+    """The tracking error against the declared reference and the commands (cosim/tracking.py)."""
+
+    rule = "tracking"
+
+    def __init__(self, system: System, rows_per_period: int):
+        super().__init__(system, rows_per_period)
+        o = system.outcome
+        self.angles = [(_col(system, s), s.factor, s.offset) for s in o.tracked]
+        self.taus = [(_col(system, s), s.factor, s.offset) for s in o.commands]
+        self.e = [i for i, c in enumerate(system.columns) if c.kind == "error"]
+        self.omega = o.omega
+        self._series = array("d")          # t, e1, e2, tau1, tau2 [s, rad, N.m] of every row
+
+    def bad(self, row: Any) -> bool:
+        (i1, a1, b1), (i2, a2, b2) = self.angles
+        if not (abs(a1 * row[i1] + b1) < classify.Q_BOUND and abs(a2 * row[i2] + b2) < classify.Q_BOUND):
+            return True
+        return not all(math.isfinite(a * row[i] + b) for i, a, b in self.taus)
+
+    def update(self, block: np.ndarray) -> None:
+        n = len(block)
+        cols = [block[:, 0]] + [block[:, 1 + i] for i in self.e]
+        cols += [a * block[:, 1 + i] + b for i, a, b in self.taus]
+        cols += [np.zeros(n)] * (2 - len(self.taus))
+        self._series.frombytes(np.ascontiguousarray(np.column_stack(cols)).tobytes())
+
+    def series(self) -> np.ndarray:
+        """(rows x 5): t [s], e1, e2 [rad], tau1, tau2 [N.m] of every row so far."""
+        return np.frombuffer(self._series, dtype=float).reshape(-1, 5)
+
+    def figures(self, diverged: bool) -> Dict[str, Any]:
+        s = self.series()
+        taus = np.abs(s[:, 3:5])
+        self.max_tau = float(np.nanmax(taus)) if np.isfinite(taus).any() else math.inf
+        at = s[::self.rows_per_period] if self.rows_per_period > 1 else s
+        fig = tracking.outcome(at[:, 0], at[:, 1:3], at[:, 3:5], self.Ts, self.omega, diverged)
+        fig.update({"max_abs_s_tail": None, "sign_changes_tail": None, "outcome_rule": "tracking (error and torque)",
+                    "thresholds": tracking.thresholds()})
+        return fig
+
+
+def for_system(system: System, rows_per_period: int) -> Judge:
+    """The judge of ``system``'s outcome rule."""
+    return {"sliding": Sliding, "tracking": Tracking}.get(system.outcome.rule, Judge)(system, rows_per_period)
+

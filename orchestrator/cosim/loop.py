@@ -1,0 +1,328 @@
+"""The master's loop for one system, written as Python code from its period's schedule (cosim/plan.py),
+compiled once per shape of system and cached.
+
+A generic loop that looks up, at every point, who steps and who is read would spend more time deciding
+than the FMUs spend computing (an FMI call into a pythonfmu FMU costs about 1 us).  So the schedule is
+turned into straight-line code: for each point of the period, in order, the raw FMI calls it makes, with
+their value references, buffers and times bound as local variables; a run of points that do the same
+(the plant's substeps) becomes an inner loop.  Every status is checked: a status above warning ends the
+run through ``fail(component, call, status, time)``.
+
+Buffers: one row of doubles holds every column of the result table; each component's Real outputs are
+read straight into its slice of the row, and an input set from outputs that lie side by side in the
+same order is set from that slice (no copy); otherwise the values are gathered into a small array,
+through the link's transform where it has one.  The reference and error columns (a tracking outcome)
+are computed into the row before it is recorded.
+
+Times come from indices, each component's from its own grid: (k N_i + j) h_i (a delay point:
+(k N_i + j + d) h_i), the step from one of its points to the next is their difference, and the row of a
+point carries the time of its fastest component (the final row: n P).
+"""
+from __future__ import annotations
+
+import ctypes
+from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
+
+from scara_cosim.cosim.plan import Plan, Point
+from scara_cosim.system.model import System
+
+_CACHE: Dict[str, Any] = {}
+
+
+class CallFailed(Exception):
+    """An FMI call of component ``index`` returned ``status`` (> warning) at ``time`` [s]."""
+
+    def __init__(self, index: int, call: str, status: int, time: float):
+        super().__init__(f"{call} failed with status {status}")
+        self.index, self.call, self.status, self.time = index, call, status, time
+
+
+def _fail(index: int, call: str, status: int, time: float) -> None:
+    raise CallFailed(index, call, status, time)
+
+
+class Calls:
+    """One component's calls as the loop makes them: the instance handle and its raw get, set and step
+    functions, the FMI version's argument forms (``fmi3``), and the names its errors give the calls."""
+
+    def __init__(self, handle: Any, get: Callable, set_: Callable, step: Callable, fmi3: bool = False,
+                 flags: Tuple = (), names: Tuple[str, str, str] = ("fmi2GetReal", "fmi2SetReal", "fmi2DoStep")):
+        self.handle, self.get, self.set, self.step, self.fmi3, self.flags = handle, get, set_, step, fmi3, flags
+        self.names = names
+
+
+class Layout:
+    """The row of a system: column offsets of every component's Real outputs, and the other columns."""
+
+    def __init__(self, system: System):
+        self.width = len(system.columns)
+        self.outputs: Dict[int, Tuple[int, List[str]]] = {}
+        index = {c.name: i for i, c in enumerate(system.components)}
+        pos: Dict[Tuple[str, str], int] = {}
+        for col_i, col in enumerate(system.columns):
+            if col.kind == "output":
+                pos[(col.component or "", col.variable or "")] = col_i
+        for i, c in enumerate(system.components):
+            names = c.output_names()
+            cols = [pos.get((c.name, n)) for n in names]
+            if not names:
+                continue
+            if None in cols or cols != list(range(cols[0], cols[0] + len(cols))):     # type: ignore[operator]
+                raise ValueError(f"the columns of {c.name}'s outputs must lie side by side in its order")
+            self.outputs[i] = (int(cols[0]), names)       # type: ignore[arg-type]
+        self.pos = pos
+        self.index = index
+        self.computed = [(i, col) for i, col in enumerate(system.columns) if col.kind in ("reference", "error")]
+
+
+def _computed(w: "_Writer", system: System, layout: "Layout", t: str, depth: int) -> None:
+    """The lines that compute the reference and error columns into ROW at time ``t``."""
+    omegas: Dict[float, str] = {}
+    for col_i, col in layout.computed:
+        if col.kind != "reference":
+            continue
+        ref = system.outcome.references[col.index]
+        if ref.omega not in omegas:
+            omegas[ref.omega] = f"_c{len(omegas)}"
+            w.bind(f"W{len(omegas) - 1}", ref.omega)
+            w.line(depth, f"_c{len(omegas) - 1} = cos(W{len(omegas) - 1} * {t})")
+        w.bind(f"RO{col_i}", ref.offset)
+        w.bind(f"RA{col_i}", ref.amp)
+        w.line(depth, f"ROW[{col_i}] = RO{col_i} - RA{col_i} * {omegas[ref.omega]}")
+    for col_i, col in layout.computed:
+        if col.kind != "error":
+            continue
+        sig = system.outcome.tracked[col.index]
+        src = layout.pos[(sig.component, sig.variable)]
+        ref_col = next(ci for ci, c in layout.computed if c.kind == "reference" and c.index == col.index)
+        w.bind(f"EA{col_i}", sig.factor)
+        w.bind(f"EB{col_i}", sig.offset)
+        w.line(depth, f"ROW[{col_i}] = EA{col_i} * ROW[{src}] + EB{col_i} - ROW[{ref_col}]")
+
+
+def _compiled(source: str, name: str) -> Any:
+    fn = _CACHE.get(source)
+    if fn is None:
+        from math import cos
+        scope: Dict[str, Any] = {"cos": cos}
+        exec(compile(source, f"<{name}>", "exec"), scope)
+        fn = scope[source.split("(", 1)[0].split()[-1]]
+        _CACHE[source] = fn
+    return fn
+
+
+def computed_function(system: System) -> Optional[Callable[[float, Any], None]]:
+    """``fill(t, row)``: the reference and error columns of ``system`` computed into ``row`` at ``t`` [s] (the
+    same lines as the loop's), for an engine that records rows itself; None when there are none."""
+    layout = Layout(system)
+    if not layout.computed:
+        return None
+    w = _Writer()
+    _computed(w, system, layout, "t", 1)
+    names = sorted(k for k in w.binds if not k.startswith("_"))
+    source = "\n".join(["def fill_(B, t, ROW):"] + [f"    {n} = B[{n!r}]" for n in names] + w.lines) + "\n"
+    fn = _compiled(source, f"computed columns of {system.name}")
+    binds = dict(w.binds)
+    return lambda t, row: fn(binds, t, row)
+
+
+def _expr(p: Point, i: int, N: Sequence[int], system_j: Dict[int, str], row_expr: str) -> str:
+    """Component i's time at point p (its own grid point, else the point's row time)."""
+    if i in p.owners:
+        return f"(k * N{i} + {system_j[i]}) * H{i}"
+    return row_expr
+
+
+class _Writer:
+    def __init__(self) -> None:
+        self.lines: List[str] = []
+        self.binds: Dict[str, Any] = {}
+        self._sets: Dict[Tuple, str] = {}
+
+    def line(self, depth: int, text: str) -> None:
+        self.lines.append("    " * depth + text)
+
+    def bind(self, name: str, value: Any) -> str:
+        self.binds[name] = value
+        return name
+
+
+def build(system: System, plan: Plan, calls: Sequence[Calls], layout: Layout, row: Any,
+          vr_out: Sequence[Any], vr_in: Callable[[int, str], int]) -> Tuple[Callable, Dict[str, Any]]:
+    """(loop function, its bindings) for ``system`` on these instances; ``loop(B, n, P, push, progress, every,
+    interrupted)`` runs n periods and returns None, or the time [s] at which ``push`` asked to stop."""
+    w = _Writer()
+    comps = system.components
+    N = [c.steps for c in comps]
+    links = system.links
+    index = layout.index
+    for i, c in enumerate(calls):
+        w.bind(f"C{i}", c.handle)
+        w.bind(f"G{i}", c.get)
+        w.bind(f"S{i}", c.set)
+        w.bind(f"D{i}", c.step)
+        w.bind(f"N{i}", N[i])
+        w.bind(f"H{i}", system.period / N[i])
+        w.bind(f"DL{i}", comps[i].delay)
+        if i in layout.outputs:
+            off, names = layout.outputs[i]
+            w.bind(f"VRO{i}", vr_out[i])
+            w.bind(f"NO{i}", len(names))
+            w.bind(f"BO{i}", (ctypes.c_double * len(names)).from_buffer(row, off * ctypes.sizeof(ctypes.c_double)))
+        if c.fmi3:
+            for name, flag in zip(("EV", "TE", "ER", "LT"), c.flags):
+                w.bind(f"{name}{i}", flag)
+    w.bind("ROW", row)
+    w.bind("fail", _fail)
+
+    def call_get(i: int, t: str, depth: int) -> None:
+        if i not in layout.outputs:
+            return
+        extra = f", NO{i}" if calls[i].fmi3 else ""
+        w.line(depth, f"if (st := G{i}(C{i}, VRO{i}, NO{i}, BO{i}{extra})) > 1:")
+        w.line(depth + 1, f"fail({i}, {calls[i].names[0]!r}, st, {t})")
+
+    def call_step(i: int, ta: str, tb: str, depth: int) -> None:
+        extra = f", EV{i}, TE{i}, ER{i}, LT{i}" if calls[i].fmi3 else ""
+        w.line(depth, f"if (st := D{i}(C{i}, {ta}, {tb} - {ta}, 1{extra})) > 1:")
+        w.line(depth + 1, f"fail({i}, {calls[i].names[2]!r}, st, {ta})")
+
+    def call_set(i: int, lis: Tuple[int, ...], t: str, depth: int) -> None:
+        key = (i, lis)
+        name = w._sets.get(key)
+        vrs = [vr_in(i, links[li].dst_var) for li in lis]
+        srcs = [(index[links[li].src], links[li].src_var) for li in lis]
+        cols = [layout.pos.get((links[li].src, links[li].src_var)) for li in lis]
+        if name is None:
+            name = f"{len(w._sets)}"
+            w._sets[key] = name
+            w.bind(f"VS{name}", (ctypes.c_uint * len(vrs))(*vrs))
+            w.bind(f"NS{name}", len(vrs))
+            contiguous = (all(links[li].identity for li in lis) and None not in cols
+                          and len({s for s, _ in srcs}) == 1
+                          and cols == list(range(cols[0], cols[0] + len(cols))))        # type: ignore[operator]
+            if contiguous:
+                w.bind(f"BS{name}", (ctypes.c_double * len(vrs)).from_buffer(
+                    row, int(cols[0]) * ctypes.sizeof(ctypes.c_double)))              # type: ignore[arg-type]
+                w.binds[f"_gather{name}"] = None
+            else:
+                w.bind(f"BS{name}", (ctypes.c_double * len(vrs))())
+                gather = []
+                for q, li in enumerate(lis):
+                    col = cols[q]
+                    if col is None:
+                        raise ValueError(f"link {links[li]}: its source is not a column of the row")
+                    k = links[li]
+                    if k.identity:
+                        gather.append(f"BS{name}[{q}] = ROW[{col}]")
+                    else:
+                        w.bind(f"LA{name}_{q}", k.factor)
+                        w.bind(f"LB{name}_{q}", k.offset)
+                        gather.append(f"BS{name}[{q}] = LA{name}_{q} * ROW[{col}] + LB{name}_{q}")
+                w.binds[f"_gather{name}"] = gather
+        for g in w.binds[f"_gather{name}"] or []:
+            w.line(depth, g)
+        extra = f", NS{name}" if calls[i].fmi3 else ""
+        w.line(depth, f"if (st := S{i}(C{i}, VS{name}, NS{name}, BS{name}{extra})) > 1:")
+        w.line(depth + 1, f"fail({i}, {calls[i].names[1]!r}, st, {t})")
+
+    def computed(t: str, depth: int) -> None:
+        _computed(w, system, layout, t, depth)
+
+    def push(t: str, depth: int, final: bool = False) -> None:
+        w.line(depth, "if intr[0]:")
+        w.line(depth + 1, "raise KeyboardInterrupt")
+        computed(t, depth)
+        w.line(depth, f"if not push({t}, ROW):")
+        w.line(depth + 1, f"return {t}")
+
+    points = plan.points
+    fastest = plan.fastest
+
+    def row_expr(p: Point, jname: Dict[int, str]) -> str:
+        if p.owners:
+            i = min(p.owners, key=lambda x: (-N[x], x))
+            return f"(k * N{i} + {jname[i]}) * H{i}"
+        c = p.delay_of
+        assert c is not None
+        return f"(k * N{c} + {p.delay_j} + DL{c}) * H{c}"
+
+    def emit_point(kp: int, depth: int, jvar: Optional[str] = None) -> None:
+        """Point kp: its ends, its exchange, its row (``jvar``: inside a run, the loop variable is j)."""
+        p = points[kp]
+        jname = {i: jvar if jvar is not None else str(int(p.frac * N[i])) for i in p.owners}
+        rt = row_expr(p, jname)
+        w.line(depth, f"t = {rt}")
+        for i, start, read in p.ends:
+            ps = points[start]
+            if jvar is not None:
+                ta = f"(k * N{i} + {jvar} - 1) * H{i}"
+            else:
+                sj = {x: str(int(ps.frac * N[x])) for x in ps.owners}
+                ta = _expr(ps, i, N, sj, row_expr(ps, sj))
+            tb = _expr(p, i, N, jname, rt)
+            call_step(i, ta, "t" if tb == rt else tb, depth)
+            if read:
+                call_get(i, "t" if tb == rt else tb, depth)
+        for i, lis in p.sets:
+            call_set(i, lis, "t", depth)
+            if i in p.rereads:
+                call_get(i, "t", depth)
+        push("t", depth)
+
+    def run_signature(kp: int) -> Optional[Tuple]:
+        """What point kp does, when it is a plain grid point of the fastest components that steps them from
+        the point before (the plant's substeps); None otherwise."""
+        p = points[kp]
+        if kp == 0 or p.delay_of is not None or p.landers != p.owners or any(N[i] != fastest for i in p.owners):
+            return None
+        prev = points[kp - 1]
+        if not all(i in prev.owners and start == kp - 1 for i, start, _ in p.ends):
+            return None
+        return (frozenset(p.owners), tuple((i, read) for i, _, read in p.ends),
+                tuple(p.sets), frozenset(p.rereads))
+
+    w.line(1, "for k in range(n):")
+    kp = 0
+    while kp < len(points):
+        sig = run_signature(kp)
+        stop = kp + 1
+        if sig is not None:
+            while stop < len(points) and run_signature(stop) == sig:
+                stop += 1
+        if stop - kp > 1:
+            j0 = int(points[kp].frac * fastest)
+            w.line(2, f"for j in range({j0}, {j0 + stop - kp}):")
+            emit_point(kp, 3, jvar="j")
+        else:
+            emit_point(kp, 2)
+        kp = stop
+    # the period's end: every step that ends there
+    for i, start, read in plan.end:
+        ps = points[start]
+        sj = {x: str(int(ps.frac * N[x])) for x in ps.owners}
+        ta = _expr(ps, i, N, sj, row_expr(ps, sj))
+        tb = f"(k * N{i} + N{i}) * H{i}"
+        call_step(i, ta, tb, 2)
+        if read:
+            call_get(i, tb, 2)
+    w.line(2, "if progress is not None and k % every == 0:")
+    w.line(3, "progress(k * P)")
+    # the final point at the stop time
+    w.line(1, "t = n * P")
+    for i, lis in plan.final_sets:
+        call_set(i, lis, "t", 1)
+        if i in plan.final_rereads:
+            call_get(i, "t", 1)
+    push("t", 1, final=True)
+    w.line(1, "if progress is not None:")
+    w.line(2, "progress(t)")
+    w.line(1, "return None")
+    names = sorted(k for k in w.binds if not k.startswith("_"))
+    head = ["def loop(B, n, P, push, progress, every, intr):"]
+    head += [f"    {name} = B[{name!r}]" for name in names]
+    source = "\n".join(head + w.lines) + "\n"
+    fn = _compiled(source, f"loop of {system.name}")
+    binds = {k: v for k, v in w.binds.items() if not k.startswith("_")}
+    binds["_source"] = source
+    return fn, binds

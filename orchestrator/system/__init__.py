@@ -1,0 +1,1 @@
+"""The system model: what is co-simulated, read from every source (system/model.py)."""

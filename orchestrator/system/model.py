@@ -1,0 +1,180 @@
+"""The model of a co-simulated system: its components, the links between them, its timing, its master
+algorithm, what is recorded and what its outcome is judged on.
+
+One ``System`` is what every source is read into (a scenario file with ``--set``, the CLI's FMU flags,
+an SSP package, the Python API) and what everything downstream reads: the master, the result table,
+the summary, the SSP and closed-loop FMU exports, libcosim.
+
+* a **component** is one FMU instance: its name (unique in the system), what its model description
+  says (``info``; our own FMUs are described from their variable tables, which also write their model
+  descriptions), the values set before initialisation, its interface (Co-Simulation, or Model
+  Exchange integrated by the master), and its rate: it takes ``steps`` communication steps per period.
+  A component with ``delay`` d (0 < d < 1) shows the result of each step from the fraction d of it on
+  (our controller's fractional computation delay): t_k + d h is then a communication point too.
+* a **link** sets an input from an output: ``dst.dst_var = factor * src.src_var + offset`` (a unit
+  conversion, an SSP LinearTransformation); without a transform the value is copied as it is.
+* the **timing**: the period [s] (the controller's sample period Ts) and the stop time [s], a whole
+  number of periods; component i steps period / steps_i.  Every time is computed from indices.
+* the **algorithm**: Gauss-Seidel (components exchange in ``order`` at each point: each takes the
+  newest outputs of those before it) or Jacobi (every input from the outputs of the last step).
+* the **columns** of the result table, and the **outcome** rule with the signals it is judged on.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any, Dict, List, Optional, Tuple
+
+from scara_cosim.fmutools.foreign import FmuInfo
+
+ALGORITHMS = ("gauss-seidel", "jacobi")
+INTERFACES = ("cs", "me")
+RULES = ("sliding", "tracking", "none")
+
+
+@dataclass(frozen=True)
+class Link:
+    """``dst.dst_var = factor * src.src_var + offset``: an input of one component set from an output of another."""
+
+    src: str
+    src_var: str
+    dst: str
+    dst_var: str
+    factor: float = 1.0
+    offset: float = 0.0
+
+    @property
+    def identity(self) -> bool:
+        """No transform: the value is copied as it is."""
+        return self.factor == 1.0 and self.offset == 0.0
+
+
+@dataclass
+class Component:
+    """One FMU instance of the system."""
+
+    name: str
+    info: FmuInfo                       # what its model description says
+    values: Dict[str, Any]              # set before initialisation, by variable name (parameters, start values)
+    fmu: Optional[Path] = None          # the FMU file; None: our model info.model_name from the engine's FMU set
+    role: Optional[str] = None          # "plant", "controller", "disturbance", ... (None: any component)
+    steps: int = 1                      # communication steps per period of the system
+    delay: float = 0.0                  # 0 < delay < 1: a step's result shows from this fraction of it on
+    interface: str = "cs"               # "cs" (Co-Simulation) | "me" (Model Exchange, integrated by the master)
+    ours: bool = False                  # one of this project's models (recognised from its model description)
+
+    def output_names(self) -> List[str]:
+        """Its Real (double) outputs, in model description order."""
+        return [v.name for v in self.info.variables.values()
+                if v.causality == "output" and v.type == "Real" and v.raw in ("", "Real", "Float64")]
+
+
+@dataclass(frozen=True)
+class Column:
+    """One column of the result table after time.
+
+    ``kind``: "output" (``component.variable`` as the component outputs it), "constant" (``value``,
+    e.g. a disturbance torque of a system without a disturbance), "reference" (the declared reference of
+    tracked signal ``index``: offset - amp cos(omega t)) or "error" (tracked signal ``index`` in SI
+    units minus its reference)."""
+
+    name: str
+    kind: str
+    component: Optional[str] = None
+    variable: Optional[str] = None
+    unit: str = ""
+    value: float = 0.0
+    index: int = 0
+
+
+@dataclass(frozen=True)
+class Signal:
+    """A signal the outcome is judged on: ``factor * component.variable + offset`` in SI units."""
+
+    component: str
+    variable: str
+    factor: float = 1.0
+    offset: float = 0.0
+
+
+@dataclass(frozen=True)
+class Reference:
+    """The reference of a tracked signal: offset - amp cos(omega t) [SI units of the signal; omega in rad/s]."""
+
+    offset: float
+    amp: float
+    omega: float
+
+
+@dataclass
+class Outcome:
+    """What the outcome is judged on.
+
+    * "sliding": our controller's sliding variables ``sliding`` (s1, s2) and errors ``errors`` (e1, e2), its
+      boundary layer ``phi`` [rad/s] and reference frequency ``omega`` [rad/s], and the joint angles
+      ``tracked`` (bounds);
+    * "tracking": the ``tracked`` signals against their ``references`` (the error columns), and the
+      ``commands`` that drive the plant (switching);
+    * "none": completed or failed only."""
+
+    rule: str = "none"
+    tracked: Tuple[Signal, ...] = ()
+    references: Tuple[Reference, ...] = ()
+    commands: Tuple[Signal, ...] = ()
+    sliding: Tuple[Signal, ...] = ()
+    errors: Tuple[Signal, ...] = ()
+    phi: float = 0.0
+    omega: float = 0.0
+
+
+@dataclass
+class System:
+    """A co-simulated system (module docstring)."""
+
+    name: str
+    components: Tuple[Component, ...]          # declared order: the order of the result columns
+    links: Tuple[Link, ...]
+    period: float                              # [s] the controller's sample period Ts
+    stop_time: float                           # [s] a whole number of periods
+    algorithm: str = "gauss-seidel"
+    order: Tuple[str, ...] = ()                # Gauss-Seidel's exchange order (component names); () = declared
+    init_order: Tuple[str, ...] = ()           # initialisation and step order; () = declared
+    columns: Tuple[Column, ...] = ()
+    outcome: Outcome = field(default_factory=Outcome)
+    period_source: str = ""                    # where the period came from (e.g. "controller.Ts")
+    # "arm": our arm's result folder (its table, its summary); "loop": any loop's (every output, the
+    # components, connections and sample semantics in the summary)
+    record: str = "loop"
+    warnings: List[str] = field(default_factory=list)
+    notes: List[str] = field(default_factory=list)
+    source: Any = None                         # what it was read from (a Scenario, a package), for the record
+
+    @property
+    def n_periods(self) -> int:
+        """Periods from 0 to the stop time."""
+        return int(round(self.stop_time / self.period))
+
+    def component(self, name: str) -> Component:
+        """The component called ``name``."""
+        for c in self.components:
+            if c.name == name:
+                return c
+        raise KeyError(name)
+
+    def by_role(self, role: str) -> Optional[Component]:
+        """The component of ``role``, if any."""
+        return next((c for c in self.components if c.role == role), None)
+
+    def exchange_order(self) -> Tuple[str, ...]:
+        """Gauss-Seidel's order of exchange at a communication point (component names)."""
+        return self.order or tuple(c.name for c in self.components)
+
+    def step_order(self) -> Tuple[str, ...]:
+        """The order of initialisation and of the steps at a communication point."""
+        return self.init_order or tuple(c.name for c in self.components)
+
+    def with_fmus(self, paths: Dict[str, Path]) -> "System":
+        """This system with the FMU files of our own models (model name -> path) filled in where none is given."""
+        comps = tuple(c if c.fmu is not None else replace(c, fmu=Path(paths[c.info.model_name]))
+                      for c in self.components)
+        return replace(self, components=comps)

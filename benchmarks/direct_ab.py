@@ -29,7 +29,8 @@ CHILD = r'''
 import json, sys, tempfile, time
 from pathlib import Path
 try:
-    from scara_cosim.cosim import direct, runner, scenario
+    from scara_cosim.cosim import direct, runner
+    from scara_cosim.system import scenario
     from scara_cosim.cosim.master import Master
 except ImportError:                      # before the package layout (scara_cosim)
     from orchestrator import direct, runner, scenario

@@ -21,8 +21,8 @@ from typing import TYPE_CHECKING, Any, Callable, Dict, List, Optional, Tuple, Un
 
 if TYPE_CHECKING:    # the modules themselves are imported when a run starts: the CLI's --help stays fast
     from scara_cosim.cosim.columns import ColumnStore
-    from scara_cosim.cosim.scenario import Scenario
     from scara_cosim.system.model import System
+    from scara_cosim.system.scenario import Scenario
 
 ENGINES = ("fmpy", "libcosim", "model-exchange")
 Echo = Callable[[str], None]

@@ -16,10 +16,11 @@ from typing import Dict, Iterable, List, Optional, Sequence, Tuple
 
 import numpy as np
 
-from scara_cosim.cosim import results, runner, scenario
+from scara_cosim.cosim import results, runner
 from scara_cosim.cosim.master import COLUMNS, Master
 from scara_cosim.fmutools import build
 from scara_cosim.fmutools.fmu_files import default_paths
+from scara_cosim.system import scenario
 
 ROOT = Path(__file__).resolve().parent.parent
 

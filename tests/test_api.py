@@ -8,7 +8,7 @@ import pytest
 
 import scara_cosim
 from scara_cosim import cli
-from scara_cosim.cosim import scenario
+from scara_cosim.system import scenario
 
 
 def test_import_is_cheap_and_names_are_lazy():

@@ -132,5 +132,5 @@ def test_type_checkers_see_the_api_types(installed, tmp_path):
                         "--python-executable", str(installed["bin"] / "python"), str(user)],
                        cwd=tmp_path, env=env, capture_output=True, text=True, timeout=300)
     assert p.returncode == 0, p.stdout + p.stderr
-    assert 'Revealed type is "scara_cosim.cosim.scenario.Scenario"' in p.stdout
-    assert "def (name_or_path:" in p.stdout and "-> scara_cosim.cosim.scenario.Scenario" in p.stdout
+    assert 'Revealed type is "scara_cosim.system.scenario.Scenario"' in p.stdout
+    assert "def (name_or_path:" in p.stdout and "-> scara_cosim.system.scenario.Scenario" in p.stdout

@@ -17,7 +17,7 @@ from scara_cosim.errors import UserError
 from scara_cosim.fmi_runtime import spec
 
 if TYPE_CHECKING:
-    from scara_cosim.cosim.scenario import Scenario
+    from scara_cosim.system.scenario import Scenario
 
 KEYS = ("lambda", "Ts", "alpha", "gamma", "phi")     # controller parameters the analysis uses
 
@@ -41,7 +41,7 @@ def design(name: Optional[str] = None, sets: Sequence[str] = (), given: Optional
     alone: the defaults), then the ``given`` values by controller key (None: not given), each checked;
     ``law`` (name or its number) and ``delay_fraction`` [-], when given, replace the scenario's."""
     if name is not None or sets or overrides:
-        from scara_cosim.cosim import scenario
+        from scara_cosim.system import scenario
         return of_scenario(scenario.load(name, sets, overrides), given, law, delay_fraction)
     d = Design({key: controller_vars.ROWS[key].start for key in KEYS})
     return _given(d, given, law, delay_fraction)

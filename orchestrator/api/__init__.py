@@ -33,8 +33,8 @@ from scara_cosim.api.robustness import (
 )
 from scara_cosim.api.runs import ScenarioWarning, available_scenarios, build, load_scenario, simulate
 from scara_cosim.api.studies import analyze, reproduce, sweep
-from scara_cosim.cosim.scenario import Scenario
 from scara_cosim.errors import ScenarioError
+from scara_cosim.system.scenario import Scenario
 
 __all__ = ["Scenario", "ScenarioError", "ScenarioWarning", "Result", "SimulationError", "AnalysisReport",
            "SweepTable", "ReproduceTable", "ReproduceRow", "BuiltFmus", "load_scenario", "available_scenarios",

@@ -6,8 +6,8 @@ from typing import TYPE_CHECKING, Any, Dict, List, Optional, Sequence, Union
 
 import numpy as np
 
-from scara_cosim.cosim.scenario import Scenario
 from scara_cosim.errors import ScenarioError
+from scara_cosim.system.scenario import Scenario
 
 if TYPE_CHECKING:
     import pandas

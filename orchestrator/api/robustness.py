@@ -71,10 +71,11 @@ def study_delay(out: Union[str, Path, None] = None, scenario: Optional[str] = No
     ``map_cells``: N x N cells of each law's map in the delayed setup (``maps`` False: none);
     ``out``: folder for delay.json/.csv/.png (None: nothing written, no maps).  Returns
     {"curves", "points", "limits_at", "maps", ...} (docs/analysis.md)."""
-    from scara_cosim.cosim import runner, scenario as scenario_mod
+    from scara_cosim.cosim import runner
     from scara_cosim.errors import UserError
     from scara_cosim.fmutools import build
     from scara_cosim.studies import delay, grid
+    from scara_cosim.system import scenario as scenario_mod
 
     ds = delay.parse_fractions(fractions)
     if not (isinstance(bisections, int) and 1 <= bisections <= 20):

@@ -15,9 +15,9 @@ from typing import Any, Callable, Dict, List, Mapping, Optional, Sequence, Tuple
 
 from scara_cosim.api.reports import BuiltFmus
 from scara_cosim.api.result import Result, SimulationError
-from scara_cosim.cosim import scenario as scenarios
-from scara_cosim.cosim.scenario import Scenario
 from scara_cosim.errors import ScenarioError
+from scara_cosim.system import scenario as scenarios
+from scara_cosim.system.scenario import Scenario
 
 PathLike = Union[str, "os.PathLike[str]"]
 ScenarioLike = Union[Scenario, str, "os.PathLike[str]", None]

@@ -96,7 +96,7 @@ def _cell(v: Any) -> str:
 
 
 def default_scenario(sets: Sequence[str] = ()):
-    from scara_cosim.cosim import scenario
+    from scara_cosim.system import scenario
     return scenario.load(None, list(sets))
 
 

@@ -6,8 +6,8 @@ import sys
 from pathlib import Path
 
 from scara_cosim.cli.options import add_export_arguments
-from scara_cosim.cosim import scenario
 from scara_cosim.errors import UserError
+from scara_cosim.system import scenario
 
 HELP = """\
 Write the whole co-simulated system of one scenario as ONE FMU (FMI 3.0

@@ -6,7 +6,7 @@ import sys
 from pathlib import Path
 
 from scara_cosim.cli.options import add_export_arguments
-from scara_cosim.cosim import scenario
+from scara_cosim.system import scenario
 
 HELP = """\
 Write the co-simulated system of one scenario as an SSP 1.0 package (System

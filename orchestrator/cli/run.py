@@ -6,8 +6,8 @@ import sys
 from pathlib import Path
 
 from scara_cosim.cli.options import add_fmus_argument, add_foreign_arguments, add_set_argument
-from scara_cosim.cosim import scenario
 from scara_cosim.engines import ENGINES
+from scara_cosim.system import scenario
 
 HELP = """\
 Co-simulate the SCARA arm (ScaraPlant.fmu) under the DSMC controller

@@ -13,10 +13,10 @@ from typing import List
 import numpy as np
 
 from scara_cosim.controller import runtime as controller_runtime
-from scara_cosim.cosim.scenario import Scenario
 from scara_cosim.disturbance import profiles, variables as dist_vars
 from scara_cosim.plant import runtime as plant_runtime
 from scara_cosim.system.arm import PLANT_OUT
+from scara_cosim.system.scenario import Scenario
 
 if PLANT_OUT != plant_runtime.REAL_OUTPUTS:     # the rows take the plant's outputs as they come
     raise RuntimeError("system.arm.PLANT_OUT must be plant.runtime.REAL_OUTPUTS, in the same order")

@@ -94,6 +94,8 @@ def summary(system: System, master: Any, sink: results.ResultSink, info: Optiona
         out.update(extra())
     if system.record == "arm":
         out.pop("outcome_rule", None)
+        out["fmu_guids"] = {c.info.model_name: out["fmu_guids"][c.name] for c in system.components
+                            if c.name in out["fmu_guids"]}
         plant, ctrl = system.component("plant"), system.component("controller")
         out["plant_derivative_evaluations"] = info.n_deriv if info else None
         out["computation_delay"] = ctrl.values["computation_delay"]

@@ -65,6 +65,8 @@ class FmuInfo:
     default_step: Optional[float]
     feedthrough: Dict[str, Optional[List[str]]] = field(default_factory=dict)  # output -> inputs (None: all)
     pythonfmu: bool = False
+    author: str = ""
+    variable_step: bool = True                  # canHandleVariableCommunicationStepSize
 
     def names(self, causality: str) -> List[str]:
         """Names of the variables of ``causality`` (model description order)."""
@@ -173,9 +175,11 @@ def describe(path: Path, role: str = "FMU") -> FmuInfo:
     with zipfile.ZipFile(path) as zf:
         names = set(zf.namelist())
     tool = md.generationTool or ""
+    cs = md.coSimulation
     info = FmuInfo(path, sha256(path), md.fmiVersion, md.modelName, md.guid or md.instantiationToken or "",
                    tool, variables, step if step and step > 0 else None, feed,
-                   pythonfmu="resources/slavemodule.txt" in names)
+                   pythonfmu="resources/slavemodule.txt" in names, author=md.author or "",
+                   variable_step=bool(getattr(cs, "canHandleVariableCommunicationStepSize", True)))
     _CACHE[key] = info
     return info
 

@@ -26,10 +26,10 @@ import shutil
 from pathlib import Path
 from typing import Any, Dict, Iterable, List, Mapping, Optional, Tuple
 
-from scara_cosim.cosim import scenario
-from scara_cosim.cosim.scenario import Scenario
 from scara_cosim.errors import UserError
 from scara_cosim.interop import ssp_import
+from scara_cosim.system import scenario
+from scara_cosim.system.scenario import Scenario
 
 OURS = {"ScaraPlant": "plant", "DsmcController": "controller", "TorqueDisturbance": "disturbance"}
 MODEL_OF_ROLE = {v: k for k, v in OURS.items()}

@@ -36,7 +36,7 @@ def load_folder(folder: Path):
     """(columns, summary, scenario dict) of a result folder, with clear errors for anything else."""
     import tomllib
 
-    from scara_cosim.cosim import scenario
+    from scara_cosim.system import scenario
 
     folder = Path(folder)
     if not folder.is_dir():

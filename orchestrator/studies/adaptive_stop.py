@@ -14,8 +14,9 @@ from typing import Optional
 
 from scara_cosim.analysis import laws
 from scara_cosim.controller import variables as controller_vars
-from scara_cosim.cosim import classify, scenario
+from scara_cosim.cosim import classify
 from scara_cosim.plant import variables as plant_vars
+from scara_cosim.system import scenario
 
 # Why 1e6: the classifier (cosim/classify.py) compares max |s| over the last 10 % of a run with the
 # 10 % before; a mode decaying by FACTOR over the whole run falls by FACTOR^0.1 between the two, which

@@ -56,7 +56,7 @@ def derived_band(Ts: float, delta: float, c: Dict[str, Any]) -> float:
 
 
 def _setup_overrides(setup: str) -> Dict[str, Any]:
-    from scara_cosim.cosim import scenario
+    from scara_cosim.system import scenario
     out = {}
     for text in setups.overrides(setup):
         section, key, value = scenario.parse_set(text)

@@ -62,7 +62,7 @@ def verdict(outcome: str, outside: float) -> str:
 
 def chattering_study(out: Optional[Path], fmu_dir: Path, stop_time: float = 20.0, quiet: bool = True) -> Dict[str, Any]:
     """Run every design x setup x effect; write chattering.csv/.json/.md and chattering.png into ``out``."""
-    from scara_cosim.cosim import scenario
+    from scara_cosim.system import scenario
     show = robust_runs.progress_line(quiet)
     cases = [(e, s, d) for e in range(len(EFFECTS)) for s in SETUPS for d in DESIGNS]
     rows: List[Dict[str, Any]] = []

@@ -25,9 +25,9 @@ import numpy as np
 
 from scara_cosim import atomic
 from scara_cosim.analysis import laws
-from scara_cosim.cosim import scenario
 from scara_cosim.errors import UserError
 from scara_cosim.studies import adaptive_stop
+from scara_cosim.system import scenario
 
 DEFAULT_D = (0.0, 0.25, 0.5, 0.75, 1.0)
 CURVE_POINTS = 201

@@ -76,7 +76,7 @@ def study(out: Optional[Path], fmu_dir: Path, ts: str = DEFAULT_TS, lam: str = D
           stop_time: float = 20.0, quiet: bool = True) -> Dict[str, Any]:
     """Run the three parts; write estimators.json, estimators_*.csv, estimators.md and the figures into
     ``out`` unless None. ``ts``, ``lam``: START:STOP:COUNT [s], [1/s], log-spaced."""
-    from scara_cosim.cosim import scenario
+    from scara_cosim.system import scenario
     ts_grid = robust_runs.log_grid(ts, "--ts")
     lam_grid = robust_runs.log_grid(lam, "--lambda")
     show = robust_runs.progress_line(quiet)
@@ -170,8 +170,8 @@ def predicted(rate: int, lam_ts: List[float]) -> Optional[List[str]]:
         return None
     from scara_cosim.analysis import estimator_loop, laws, linear
     from scara_cosim.controller import variables
-    from scara_cosim.cosim import scenario
     from scara_cosim.fmi_runtime import spec
+    from scara_cosim.system import scenario
     c = scenario.load(BASE).controller
     x = np.asarray(lam_ts, float)
     if rate == 0:

@@ -13,9 +13,10 @@ from typing import Any, Dict, Iterable, List, Mapping, Optional, Sequence, Tuple
 
 import numpy as np
 
-from scara_cosim.cosim import scenario, setups
+from scara_cosim.cosim import setups
 from scara_cosim.errors import UserError
 from scara_cosim.fmi_runtime import spec
+from scara_cosim.system import scenario, sections
 
 MAX_COUNT = 100_000          # points per axis
 MAX_CELLS = 1_000_000        # cells per sweep
@@ -53,11 +54,11 @@ def parse_grid(text: str, log_names: Iterable[str] = (), base: Optional[scenario
                         f"not [{section}]")
     if base is not None and section in base.foreign:
         return _foreign_axis(text, section, key, rhs, log_names, base)
-    allowed = [v.name for v in scenario.FMU_TABLES[section].TABLE if v.causality == "parameter"]
+    allowed = [v.name for v in sections.FMU_TABLES[section].TABLE if v.causality == "parameter"]
     if key not in allowed:
         raise UserError(f"--grid {text!r}: unknown key {section}.{key}"
-                        f"{scenario._did_you_mean(key, allowed)}; allowed: {', '.join(allowed)}")
-    row = scenario.FMU_TABLES[section].ROWS[key]
+                        f"{sections.did_you_mean(key, allowed)}; allowed: {', '.join(allowed)}")
+    row = sections.FMU_TABLES[section].ROWS[key]
     if row.type != "Real":
         raise UserError(f"--grid {text!r}: {section}.{key} is {row.type}; only Real parameters can be swept")
     start, stop, count = _range(text, rhs)

@@ -16,10 +16,10 @@ import numpy as np
 
 from scara_cosim import atomic
 from scara_cosim.controller import variables as controller_vars
-from scara_cosim.cosim import scenario as scenario_mod
 from scara_cosim.errors import UserError
 from scara_cosim.plant import variables as plant_vars
 from scara_cosim.studies import identify_data, identify_fit
+from scara_cosim.system import scenario as scenario_mod
 
 WINDOW_S = 0.2      # s: the smoother's window (2M + 1 samples over about this long)
 SKIP_S = 1.0        # s: the start left out (the reaching phase from rest: a one-sample torque kick)

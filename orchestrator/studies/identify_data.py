@@ -22,8 +22,9 @@ from typing import Any, Dict, List, NamedTuple, Optional
 import numpy as np
 
 from scara_cosim.controller import variables as controller_vars
-from scara_cosim.cosim import results, scenario as scenario_mod
+from scara_cosim.cosim import results
 from scara_cosim.errors import UserError
+from scara_cosim.system import scenario as scenario_mod
 
 COLUMNS = ("time", "tau1", "tau2", "e1", "e2", "q1_d", "q2_d")
 _TIME_TOL = 1e-6      # relative to Ts: how close a row's time must be to the instant it stands for

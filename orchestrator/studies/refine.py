@@ -286,9 +286,9 @@ class Plan:
     def _cell(self, cid: int) -> Dict[str, Any]:
         c = dict(self.all_cells[cid])
         if self.adaptive_stop:
-            from scara_cosim.cosim import scenario
             from scara_cosim.studies import adaptive_stop as adaptive
             from scara_cosim.studies.grid import cell_data
+            from scara_cosim.system import scenario
             sc = scenario.resolve(cell_data(self.sw.base, c["values"]))
             c["values"] = {**c["values"], "experiment.stop_time": adaptive.stop_time(sc, max_stop=self.max_stop_time)}
         return c

@@ -15,9 +15,10 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 from typing import Any, Dict, Optional, Tuple
 
-from scara_cosim.cosim import scenario, setups
+from scara_cosim.cosim import setups
 from scara_cosim.errors import UserError
 from scara_cosim.studies import grid, reproduce_report
+from scara_cosim.system import scenario
 
 SCENARIOS = setups.THESIS_SCENARIOS
 

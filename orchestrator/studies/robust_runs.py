@@ -17,12 +17,13 @@ from typing import Any, Callable, Dict, Iterable, List, Optional
 import numpy as np
 
 from scara_cosim import engines
-from scara_cosim.cosim import classify, runner, scenario
+from scara_cosim.cosim import classify, runner
 from scara_cosim.cosim.columns import ColumnStore
-from scara_cosim.cosim.scenario import Scenario
 from scara_cosim.errors import UserError
 from scara_cosim.plant import dynamics, variables as plant_vars
+from scara_cosim.system import scenario
 from scara_cosim.system.arm import COLUMNS
+from scara_cosim.system.scenario import Scenario
 
 C = {name: i for i, name in enumerate(COLUMNS)}
 

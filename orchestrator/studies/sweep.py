@@ -34,10 +34,10 @@ from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
 from typing import Any, Callable, Dict, Optional, Sequence, TextIO, Tuple, cast
 
-from scara_cosim.cosim import scenario
 from scara_cosim.errors import UserError
 from scara_cosim.studies import refine as refine_mod
 from scara_cosim.studies.grid import Axis, cell_data, make_cells
+from scara_cosim.system import scenario
 
 SWEEP_CSV = "sweep.csv"
 SWEEP_META = "sweep.json"

@@ -70,7 +70,7 @@ def draw(ax, folder: Path, legend: bool = True, title: Optional[str] = None, sho
     from matplotlib.colors import ListedColormap
     from matplotlib.patches import Patch
 
-    from scara_cosim.cosim import scenario
+    from scara_cosim.system import scenario
 
     folder = Path(folder)
     try:
@@ -173,7 +173,7 @@ def draw(ax, folder: Path, legend: bool = True, title: Optional[str] = None, sho
 
 def _label(name: str, base: Optional[Dict] = None) -> str:
     """Axis label with the parameter's unit from its FMU's variable table (a foreign FMU's model description)."""
-    from scara_cosim.cosim.scenario import FMU_TABLES
+    from scara_cosim.system.sections import FMU_TABLES
     section, key = name.split(".", 1)
     fmu = (base or {}).get(section, {}).get("fmu")
     if fmu is not None:

@@ -5,6 +5,7 @@ The components are the scenario's sections: ``plant``, ``controller`` and, with 
 plant and the disturbance take ``experiment.plant_substeps`` steps per sample, the controller one; our
 controller's fractional delay (0 < controller.delay_fraction < 1) puts t_k + d Ts on the grid.  The links
 are the scenario's connections (by name, or [connections], with unit conversions: system/wiring.py).
+A section may name our model's FMU by its file (``fmu = PATH``): the component is then ours, from that file.
 
 Initialisation and steps go disturbance, plant, controller; under Gauss-Seidel the controller takes the
 plant's outputs at a sample instant before the plant takes its torques.
@@ -19,7 +20,7 @@ from __future__ import annotations
 from typing import Any, Dict, List, Tuple
 
 from scara_cosim.system import ours
-from scara_cosim.system.model import Column, Component, Link, Outcome, Reference, Signal, System
+from scara_cosim.system.model import Column, Component, Outcome, Reference, Signal, System
 
 ROLES = ("plant", "controller", "disturbance")
 MASTER_KEYS = ("sample_period", "sample_period_parameter")      # a controller section's keys for the master
@@ -36,8 +37,9 @@ def _components(sc: Any) -> List[Component]:
             continue
         foreign = sc.foreign.get(role)
         if foreign is None:
-            info = ours.describe(ours.ROLE_MODEL[role])
-            comp = Component(role, info, dict(values), None, role, ours=True)
+            given = sc.fmus.get(role)          # our model from a file the scenario names, else the engine's
+            info = ours.describe(ours.ROLE_MODEL[role], None if given is None else given.path)
+            comp = Component(role, info, dict(values), None if given is None else given.path, role, ours=True)
         else:
             kept = {k: v for k, v in values.items() if k not in MASTER_KEYS and k in foreign.variables
                     and foreign.variables[k].causality == "parameter"}
@@ -48,16 +50,6 @@ def _components(sc: Any) -> List[Component]:
             comp.delay = d if 0.0 < d < 1.0 else 0.0
         out.append(comp)
     return out
-
-
-def _links(sc: Any) -> Tuple[Link, ...]:
-    if sc.wiring is not None:
-        return tuple(Link(k.src_role, k.src, k.dst_role, k.dst, k.a, k.b) for k in sc.wiring.links)
-    links = [Link("plant", n, "controller", n) for n in ("q1", "q2", "qd1", "qd2")]
-    links += [Link("controller", n, "plant", n) for n in ("tau1", "tau2")]
-    if sc.disturbance is not None:
-        links += [Link("disturbance", "d1", "plant", "tau_dist1"), Link("disturbance", "d2", "plant", "tau_dist2")]
-    return tuple(links)
 
 
 def _columns(sc: Any, comps: List[Component]) -> Tuple[Column, ...]:
@@ -90,8 +82,7 @@ def _outcome(sc: Any, comps: List[Component]) -> Outcome:
     by = {c.name: c for c in comps}
     ctrl = by["controller"]
     w = sc.wiring
-    angles = (tuple(Signal("plant", n, a, b) for n, a, b in w.angles) if w is not None
-              else (Signal("plant", "q1"), Signal("plant", "q2")))
+    angles = tuple(Signal("plant", n, a, b) for n, a, b in w.angles)
     if ctrl.ours:
         return Outcome("sliding", tracked=angles, sliding=(Signal("controller", "s1"), Signal("controller", "s2")),
                        errors=(Signal("controller", "e1"), Signal("controller", "e2")),
@@ -110,6 +101,6 @@ def from_scenario(sc: Any) -> System:
     order = tuple(n for n in ("controller", "plant", "disturbance") if n in names)
     init = tuple(n for n in ("disturbance", "plant", "controller") if n in names)
     arm = comps[0].ours and comps[1].ours
-    return System(sc.name, tuple(comps), _links(sc), float(sc.Ts), float(sc.experiment["stop_time"]),
+    return System(sc.name, tuple(comps), tuple(sc.wiring.links), float(sc.Ts), float(sc.experiment["stop_time"]),
                   sc.master["algorithm"], order, init, _columns(sc, comps), _outcome(sc, comps),
                   sc.Ts_source, "arm" if arm else "loop", list(sc.warnings), list(sc.notes), sc)

@@ -15,7 +15,8 @@ import pytest
 
 from scara_cosim.analysis import estimator_loop as el, laws
 from scara_cosim.controller import estimators
-from scara_cosim.cosim import runner, scenario, setups
+from scara_cosim.cosim import runner, setups
+from scara_cosim.system import scenario
 
 LAM, ALPHA, GAMMA, PHI = 5.0, 0.5, 0.01, 0.02
 SETUP_OF = {"euler": ("thesis", 0.0), "zoh": ("continuous", 0.0), "zoh_delay": ("delayed", 0.0),

@@ -24,7 +24,8 @@ from __future__ import annotations
 import pytest
 
 from scara_cosim.analysis import laws, linear
-from scara_cosim.cosim import runner, scenario, setups
+from scara_cosim.cosim import runner, setups
+from scara_cosim.system import scenario
 
 LAM, ALPHA, GAMMA, PHI = 5.0, 0.5, 0.01, 0.02
 SETUP_OF = {"euler": ("thesis", 0.0), "zoh": ("continuous", 0.0), "zoh_delay": ("delayed", 1.0),

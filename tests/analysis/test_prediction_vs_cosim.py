@@ -10,7 +10,8 @@ from __future__ import annotations
 import pytest
 
 from scara_cosim.analysis import linear
-from scara_cosim.cosim import runner, scenario, setups
+from scara_cosim.cosim import runner, setups
+from scara_cosim.system import scenario
 
 LAM, ALPHA, GAMMA, PHI = 5.0, 0.5, 0.01, 0.02
 BETA = ALPHA + GAMMA / PHI

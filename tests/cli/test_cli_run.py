@@ -228,8 +228,8 @@ SLOW = ["--set", "plant.integrator=0", "--set", "controller.computation_delay=tr
 
 
 def test_adaptive_stop_runs_the_sweeps_stop_time_and_records_it(tmp_path, fmu_dir, capsys):
-    from scara_cosim.cosim import scenario
     from scara_cosim.studies import adaptive_stop
+    from scara_cosim.system import scenario
 
     want = adaptive_stop.stop_time(scenario.load(None, SLOW[1::2]))
     assert want == 100.0                       # 500 samples of 0.2 s: longer than the scenario's 20 s

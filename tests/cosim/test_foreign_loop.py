@@ -24,11 +24,12 @@ import pytest
 
 from orch_helpers import built_fmus
 from scara_cosim import api
-from scara_cosim.cosim import foreign_master, runner, scenario
+from scara_cosim.cosim import foreign_master, runner
 from scara_cosim.cosim.columns import ColumnStore
 from scara_cosim.cosim.master import COLUMNS, Master
 from scara_cosim.errors import UserError
 from scara_cosim.fmutools.fmu_files import default_paths
+from scara_cosim.system import scenario
 
 needs_gcc = pytest.mark.skipif(F.gcc() is None, reason="gcc is not installed: the C FMUs cannot be compiled")
 

@@ -168,7 +168,7 @@ def test_fmu_messages_are_attributed_and_survive_other_masters(fmu_dir):
     not the end of the test session."""
     code = textwrap.dedent(f"""
         import gc, sys
-        from scara_cosim.cosim import scenario
+        from scara_cosim.system import scenario
         from scara_cosim.cosim.master import Master
         from scara_cosim.fmutools.fmu_files import default_paths
         p = default_paths({str(fmu_dir)!r})

@@ -27,11 +27,12 @@ from hypothesis import HealthCheck, assume, event, given, settings, strategies a
 
 import orch_helpers as H
 from scara_cosim.controller import variables as cv
-from scara_cosim.cosim import results, runner, scenario
+from scara_cosim.cosim import results, runner
 from scara_cosim.cosim.master import COLUMNS
 from scara_cosim.errors import UserError
 from scara_cosim.fmi_runtime import spec
 from scara_cosim.plant import dynamics, variables as pv
+from scara_cosim.system import scenario
 
 OUTCOMES = ("converged", "chattering", "diverged")
 SETTINGS = settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])

@@ -8,10 +8,11 @@ import pytest
 
 import orch_helpers as H
 from scara_cosim.controller import variables as controller_vars
-from scara_cosim.cosim import results, scenario
+from scara_cosim.cosim import results
 from scara_cosim.errors import UserError
 from scara_cosim.fmi_runtime import spec
 from scara_cosim.plant import variables as plant_vars
+from scara_cosim.system import scenario
 
 
 @pytest.fixture(scope="module")

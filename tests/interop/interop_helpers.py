@@ -8,9 +8,9 @@ from typing import Iterable, List, Optional, Sequence, Tuple
 
 import numpy as np
 
-from scara_cosim.cosim import scenario
 from scara_cosim.cosim.master import COLUMNS, Master
 from scara_cosim.fmutools.fmu_files import default_paths
+from scara_cosim.system import scenario
 
 ROOT = Path(__file__).resolve().parent.parent.parent
 HERE = Path(__file__).resolve().parent

@@ -24,10 +24,11 @@ from fmpy.validation import validate_fmu
 
 from interop_helpers import collect, extract, gcc
 from scara_cosim import cli
-from scara_cosim.cosim import scenario, setups
+from scara_cosim.cosim import setups
 from scara_cosim.cosim.master import COLUMNS, Master
 from scara_cosim.fmutools import build, build_fmi3, native_host
 from scara_cosim.fmutools.fmu_files import default_paths
+from scara_cosim.system import scenario
 
 TOL = 1e-12
 HERE = Path(__file__).resolve().parent

@@ -29,9 +29,9 @@ import pytest
 from fmpy.validation import validate_fmu
 
 from scara_cosim import api, cli
-from scara_cosim.cosim import scenario
 from scara_cosim.fmutools import build, build_fmi3, build_me
 from scara_cosim.plant import model_exchange as me, variables
+from scara_cosim.system import scenario
 
 THESIS = ("thesis-fig13", "thesis-fig19", "thesis-fig25", "thesis-fig29", "thesis-fig35")
 STATES = list(me.STATES)

@@ -14,11 +14,11 @@ from typing import Callable, Dict, Optional
 
 import pytest
 
-from scara_cosim.cosim import scenario
 from scara_cosim.errors import UserError
 from scara_cosim.fmutools.fmu_files import default_paths
 from scara_cosim.interop import ssp, ssp_import, ssp_roles
 from scara_cosim.interop.ssp_archive import SSD_NAME
+from scara_cosim.system import scenario
 
 
 def _package(fmu_dir: Path, out: Path, name=None, sets=()) -> Path:

@@ -18,9 +18,9 @@ from test_ssp_import import HAND, SSV, _write
 
 from scara_cosim import api
 from scara_cosim.cli.main import main
-from scara_cosim.cosim import scenario
 from scara_cosim.fmutools.fmu_files import default_paths
 from scara_cosim.interop import ssp
+from scara_cosim.system import scenario
 
 SHORT = ["experiment.stop_time=2"]
 

@@ -8,8 +8,8 @@ import pytest
 
 import orch_helpers as H
 from scara_cosim.analysis import linear
-from scara_cosim.cosim import scenario
 from scara_cosim.studies import adaptive_stop
+from scara_cosim.system import scenario
 
 
 def _sc(x, extra=(), lam=5.0):

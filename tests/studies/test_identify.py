@@ -12,9 +12,10 @@ import orch_helpers as H
 from scara_cosim import api
 from scara_cosim.cli import main as cli
 from scara_cosim.controller import effects, variables as controller_vars
-from scara_cosim.cosim import results, scenario as scenario_mod
+from scara_cosim.cosim import results
 from scara_cosim.errors import UserError
 from scara_cosim.studies import identify, identify_data, identify_fit
+from scara_cosim.system import scenario as scenario_mod
 
 ENCODER = ["controller.encoder_counts=4096", "controller.noise_q=1e-4", "controller.noise_seed=3"]
 

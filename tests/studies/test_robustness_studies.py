@@ -109,9 +109,9 @@ def test_study_cli_refuses_bad_options_with_one_line_and_writes_nothing(tmp_path
 
 
 def test_sweep_runs_the_three_fmu_system_over_a_disturbance_parameter(fmu_dir, tmp_path):
-    from scara_cosim.cosim import scenario
     from scara_cosim.fmutools.fmu_files import default_paths
     from scara_cosim.studies import grid, sweep
+    from scara_cosim.system import scenario
     base = scenario.load(None, ["experiment.stop_time=3", "disturbance.kind=step"])
     axes = [grid.parse_grid("disturbance.amplitude2=0:20:3")]
     paths = default_paths(fmu_dir)

@@ -26,8 +26,9 @@ import sync_helpers as S
 import orch_helpers as H
 from scara_cosim import cli
 from scara_cosim.analysis import linear
-from scara_cosim.cosim import scenario, setups
+from scara_cosim.cosim import setups
 from scara_cosim.studies import grid, sweep, sweep_map
+from scara_cosim.system import scenario
 
 PNG = b"\x89PNG\r\n\x1a\n"
 RESULT_COLUMNS = ["outcome", "max_abs_e_tail", "max_abs_s_tail", "t_diverged", "wall_time_s",

@@ -1,4 +1,4 @@
-"""The connections of a loop with a foreign FMU: who drives which input, with which unit conversion.
+"""The connections of a scenario's loop: who drives which input, with which unit conversion.
 
 By default by name: every controller input takes the plant output of the same name (q1, q2, qd1,
 qd2), every plant input the controller output of the same name (tau1, tau2), and a
@@ -16,27 +16,15 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Dict, List, Optional, Tuple, cast
+from typing import Dict, List, Tuple, cast
 
 from scara_cosim.errors import UserError
-from scara_cosim.fmutools import build
-from scara_cosim.fmutools.foreign import FmuInfo, Unit, Var, conversion, did_you_mean, to_si
+from scara_cosim.fmutools.foreign import FmuInfo, Var, conversion, did_you_mean, to_si
+from scara_cosim.system.model import Link
 
 ROLES = ("plant", "controller", "disturbance")
 DIST_LINKS = (("tau_dist1", "d1"), ("tau_dist2", "d2"))      # plant input <- disturbance output
 TORQUE_INPUTS = ("tau1", "tau2")      # a plant input of these names must be driven
-
-
-@dataclass(frozen=True)
-class Link:
-    """dst_role.dst = a * src_role.src + b."""
-
-    dst_role: str
-    dst: str
-    src_role: str
-    src: str
-    a: float = 1.0
-    b: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -51,25 +39,7 @@ class Wiring:
 
     def into(self, role: str, src_role: str) -> List[Link]:
         """The links into ``role``'s inputs from ``src_role``'s outputs, in order."""
-        return [k for k in self.links if k.dst_role == role and k.src_role == src_role]
-
-
-def ours(model: str) -> FmuInfo:
-    """Our own FMU ``model`` described from its variable table (what its built model description says)."""
-    from pathlib import Path
-
-    from scara_cosim.controller import variables as controller_vars
-    from scara_cosim.disturbance import variables as dist_vars
-    from scara_cosim.plant import variables as plant_vars
-    table = {"ScaraPlant": plant_vars, "DsmcController": controller_vars, "TorqueDisturbance": dist_vars}[model]
-    variables: Dict[str, Var] = {}
-    for i, row in enumerate(table.TABLE):
-        exps = build._UNITS.get(row.unit)
-        unit = (Unit(row.unit, tuple(exps.get(n, 0) for n in ("kg", "m", "s", "A", "K", "mol", "cd", "rad")))
-                if exps is not None else None)
-        variables[row.name] = Var(row.name, i, row.type, row.causality, "fixed", row.start, None, None, unit)
-    feed: Dict[str, Optional[List[str]]] = {n: None for n, v in variables.items() if v.causality == "output"}
-    return FmuInfo(Path(f"{model}.fmu"), "", "2.0", model, "", "scara-cosim", variables, None, feed)
+        return [k for k in self.links if k.dst == role and k.src == src_role]
 
 
 def _var(info: FmuInfo, role: str, name: str, causality: str) -> Var:
@@ -156,7 +126,7 @@ def wire(fmus: Dict[str, FmuInfo], table: Dict[str, str]) -> Wiring:
         src = _var(fmus[s_role], s_role, s_name, "output")
         a, b = given_map.get((d_role, d_name)) or conversion(src.unit, dst.unit,
                                                              f"connection {d_role}.{d_name} = {s_role}.{s_name}")
-        links.append(Link(d_role, d_name, s_role, s_name, a, b))
+        links.append(Link(s_role, s_name, d_role, d_name, a, b))
     for name in ctrl.names("input"):
         if ("controller", name) not in chosen:
             raise UserError(f"the controller input {name} is not connected: no plant output of that name; "
@@ -167,7 +137,7 @@ def wire(fmus: Dict[str, FmuInfo], table: Dict[str, str]) -> Wiring:
             raise UserError(f"the plant input {name} is not connected: the controller FMU {ctrl.path.name} has no "
                             f"output {name}; connect one in [connections], e.g. \"plant.{name}\" = "
                             f"\"controller.NAME\" (its outputs: {', '.join(ctrl.names('output')) or 'none'})")
-    into_plant = [k for k in links if k.dst_role == "plant" and k.src_role == "controller"]
+    into_plant = [k for k in links if k.dst == "plant" and k.src == "controller"]
     if not into_plant:
         raise UserError(f"no controller output drives the plant: the plant FMU {plant.path.name} has the inputs "
                         f"{', '.join(plant.names('input')) or 'none'} and the controller FMU {ctrl.path.name} the "
@@ -175,7 +145,7 @@ def wire(fmus: Dict[str, FmuInfo], table: Dict[str, str]) -> Wiring:
                         f"e.g. \"plant.tau1\" = \"controller.{(ctrl.names('output') or ['torque1'])[0]}\"")
     return Wiring(tuple(links), _signals(plant, ("q1", "q2"), "rad", links, "angles"),
                   _rates(plant, links), _torques(into_plant, ctrl),
-                  ctrl.direct_feedthrough([k.src for k in into_plant], ctrl.names("input")))
+                  ctrl.direct_feedthrough([k.src_var for k in into_plant], ctrl.names("input")))
 
 
 def _si(var: Var) -> Tuple[str, float, float]:
@@ -190,7 +160,7 @@ def _signals(plant: FmuInfo, names: Tuple[str, str], unit: str, links: List[Link
     for name in names:
         var = plant.variables.get(name)
         if var is None or var.causality != "output":
-            src = [k.src for k in links if k.dst_role == "controller" and k.dst == name and k.src_role == "plant"]
+            src = [k.src_var for k in links if k.dst == "controller" and k.dst_var == name and k.src == "plant"]
             var = plant.variables.get(src[0]) if src else None
         if var is None:
             if what == "rates":
@@ -208,6 +178,6 @@ def _rates(plant: FmuInfo, links: List[Link]) -> Tuple[Tuple[str, float, float],
 
 def _torques(into_plant: List[Link], ctrl: FmuInfo) -> Tuple[Tuple[str, float, float], ...]:
     """The controller outputs that drive the plant's tau1, tau2 (else the first two that drive it), in N.m."""
-    by_dst = {k.dst: k for k in into_plant}
+    by_dst = {k.dst_var: k for k in into_plant}
     chosen = [by_dst[n] for n in ("tau1", "tau2") if n in by_dst] or into_plant[:2]
-    return tuple(_si(ctrl.variables[k.src]) for k in chosen)
+    return tuple(_si(ctrl.variables[k.src_var]) for k in chosen)

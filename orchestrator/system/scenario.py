@@ -11,6 +11,11 @@ A scenario file has four sections, and an optional fifth:
                   kind also by name ("none", "step", "sine", "noise").  With this section the
                   third FMU drives the plant's tau_dist1, tau_dist2; without it the system is
                   the two FMUs alone (``Scenario.disturbance`` is None).
+    [connections], [reference]  with an FMU of another tool (system/sections.py, system/wiring.py).
+
+``fmu = PATH`` in [plant] or [controller] names the FMU of that role: one of our models (its model
+description says so) is ours from that file, any other FMU is checked against its model description
+(system/sections.py).
 
 Defaults come from the FMUs' own variable tables; nothing here repeats them.
 Every problem is a ``UserError`` (``ScenarioError`` in the Python API) with one
@@ -20,7 +25,6 @@ found through ``importlib.resources``.
 """
 from __future__ import annotations
 
-import difflib
 import math
 import tomllib
 from dataclasses import dataclass, field
@@ -28,11 +32,10 @@ from importlib import resources
 from pathlib import Path
 from typing import Any, Dict, Iterable, List, Mapping, Optional, Tuple, Union, cast
 
-from scara_cosim.controller import variables as controller_vars
 from scara_cosim.disturbance import variables as dist_vars
 from scara_cosim.errors import UserError
-from scara_cosim.fmi_runtime import spec
-from scara_cosim.plant import variables as plant_vars
+from scara_cosim.system import ours, sections, wiring
+from scara_cosim.system.sections import coerce_simple as _coerce_simple, did_you_mean as _did_you_mean
 
 DEFAULT_NAME = "default"
 DEFAULT_SCENARIO = "thesis-fig13"   # what `run` uses when no scenario is given
@@ -52,7 +55,6 @@ EXPERIMENT_KEYS: Dict[str, Tuple[type, Any, str]] = {
 MASTER_KEYS: Dict[str, Tuple[type, Any, str]] = {
     "algorithm": (str, "gauss-seidel", " or ".join(f'"{a}"' for a in ALGORITHMS)),
 }
-FMU_TABLES = {"plant": plant_vars, "controller": controller_vars, "disturbance": dist_vars}
 SECTIONS = ("experiment", "master", "plant", "controller", "disturbance", "connections", "reference")
 OPTIONAL_SECTIONS = ("disturbance", "connections", "reference")   # absent: None, and not in scenario.toml
 
@@ -69,12 +71,13 @@ class Scenario:
     warnings: List[str] = field(default_factory=list)
     notes: List[str] = field(default_factory=list)     # what a run should say once ("note: ...")
     source: Optional[str] = None    # file it came from, if any
-    # a loop with a foreign FMU (cosim/foreign_scenario.py): [connections], [reference], and per role
-    # the FMU's description (fmutools/foreign.py FmuInfo); empty for our own two FMUs
+    # [connections], [reference], and per role the description of an FMU of another tool (fmutools/foreign.py
+    # FmuInfo); empty for our own FMUs
     connections: Optional[Dict[str, str]] = None
     reference: Optional[Dict[str, float]] = None
     foreign: Dict[str, Any] = field(default_factory=dict)
-    wiring: Any = None              # cosim/wiring.py Wiring, with a foreign FMU
+    fmus: Dict[str, Any] = field(default_factory=dict)     # role -> FmuInfo of our model given by its file
+    wiring: Any = None              # system/wiring.py Wiring: the links, the angles and torques
     fmu_dir: Optional[str] = None   # the FMUs of our own models to run (an SSP package's), else the default
     Ts_source: str = "controller.Ts"
 
@@ -100,9 +103,9 @@ class Scenario:
                "plant": dict(self.plant), "controller": dict(self.controller)}
         if self.disturbance is not None:
             out["disturbance"] = dict(self.disturbance)
-        for role, info in self.foreign.items():
+        for role, info in {**self.fmus, **self.foreign}.items():
             out[role] = {"fmu": str(info.path), "fmu_sha256": info.sha256, **out[role]}
-            if role == "controller" and self.Ts_source != "controller.sample_period":
+            if role in self.foreign and role == "controller" and self.Ts_source != "controller.sample_period":
                 del out[role]["sample_period"]     # from its parameter or DefaultExperiment again
         if self.connections is not None:
             out["connections"] = dict(self.connections)
@@ -116,93 +119,22 @@ class Scenario:
         return tomli_w.dumps(self.as_dict())
 
 
-def _did_you_mean(word: str, options: Iterable[str]) -> str:
-    close = difflib.get_close_matches(word, list(options), n=1, cutoff=0.6)
-    return f" (did you mean '{close[0]}'?)" if close else ""
-
-
 def _allowed_keys(section: str) -> List[str]:
     if section == "experiment":
         return list(EXPERIMENT_KEYS)
     if section == "master":
         return list(MASTER_KEYS)
-    return [v.name for v in FMU_TABLES[section].TABLE if v.causality == spec.PARAMETER]
-
-
-def _refuse_huge_int(section: str, key: str, value: Any, allowed: str) -> None:
-    """An integer too large for a double (TOML allows any size) is refused like a non-finite number."""
-    if isinstance(value, int) and not isinstance(value, bool):
-        try:
-            float(value)
-        except OverflowError:
-            digits = int(value.bit_length() * 0.30103) + 1
-            raise UserError(f"{section}.{key} = an integer of about {digits} digits is not a finite number"
-                            + (f" (allowed: {allowed})" if allowed else "")) from None
-
-
-def _coerce_simple(section: str, key: str, value: Any, kind: type, allowed: str) -> Any:
-    _refuse_huge_int(section, key, value, allowed)
-    where = f"{section}.{key} = {value!r}"
-    if kind is str:
-        if not isinstance(value, str):
-            raise UserError(f"{where} must be text: {allowed}")
-        return value
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise UserError(f"{where} must be {'an integer' if kind is int else 'a number'}: {allowed}")
-    if kind is int:
-        if isinstance(value, float) and not value.is_integer():
-            raise UserError(f"{where} must be {allowed}")
-        return int(value)
-    return float(value)
-
-
-def _coerce_kind(value: Any) -> int:
-    """disturbance.kind by number or by name -> its number."""
-    names = dist_vars.KIND_NAMES
-    allowed = ", ".join(f'{n} or "{name}"' for name, n in names.items())
-    if isinstance(value, str):
-        if value.strip().lower() in names:
-            return names[value.strip().lower()]
-        raise UserError(f"disturbance.kind = {value!r} is not a profile{_did_you_mean(value, names)}; "
-                        f"allowed: {allowed}")
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or value not in names.values():
-        raise UserError(f"disturbance.kind = {value!r} is not a profile; allowed: {allowed}")
-    return int(value)
-
-
-def _coerce_fmu(section: str, key: str, value: Any) -> Any:
-    if section == "disturbance" and key == "kind":
-        return _coerce_kind(value)
-    if section == "controller" and key == "law" and isinstance(value, str):   # the law also by its name
-        names = controller_vars.LAWS
-        if value not in names:
-            raise UserError(f"controller.law = {value!r} is not one of {', '.join(map(str, range(len(names))))} or "
-                            f"{', '.join(repr(n) for n in names)}{_did_you_mean(value, names)}")
-        value = names.index(value)
-    row = FMU_TABLES[section].ROWS[key]
-    _refuse_huge_int(section, key, value, row.range)
-    msg = spec.problem(section, row, value)
-    if msg:
-        raise UserError(msg)
-    if row.type == spec.REAL:
-        return float(value)
-    if row.type == spec.INTEGER:
-        return int(value)
-    return value
+    return sections.allowed_keys(section)
 
 
 def resolve(data: Dict[str, Any], source: Optional[str] = None) -> Scenario:
     """Validate raw section dicts (as parsed from TOML) and fill in every default.
 
-    A ``fmu`` key in [plant] or [controller] puts a foreign FMU in that role (a relative path is
-    relative to the scenario file): its section is checked against the FMU's model description
-    (cosim/foreign_scenario.py)."""
+    A ``fmu`` key in [plant] or [controller] names that role's FMU (a relative path is relative to the
+    scenario file): our model's is checked as ours, another tool's against its model description
+    (system/sections.py)."""
     if not isinstance(data, dict):
         raise UserError("a scenario must be a table of sections")
-    if any(isinstance(data.get(r), dict) and "fmu" in data[r] for r in ("plant", "controller")) or any(
-            s in data for s in ("connections", "reference")):
-        from scara_cosim.cosim import foreign_scenario
-        return foreign_scenario.resolve(data, source)
     for section in data:
         if section not in SECTIONS:
             raise UserError(f"unknown section [{section}]{_did_you_mean(section, SECTIONS)}; "
@@ -210,37 +142,67 @@ def resolve(data: Dict[str, Any], source: Optional[str] = None) -> Scenario:
         if not isinstance(data[section], dict):
             raise UserError(f"[{section}] must be a table of key = value lines")
     sc = Scenario(source=source)
-    for section in SECTIONS:
-        if section in OPTIONAL_SECTIONS and section not in data or section in ("connections", "reference"):
-            continue
+    for section, keys in (("experiment", EXPERIMENT_KEYS), ("master", MASTER_KEYS)):
         given = data.get(section, {})
-        allowed = _allowed_keys(section)
         for key in given:
-            if key not in allowed:
-                raise UserError(f"unknown key {section}.{key}{_did_you_mean(key, allowed)}; "
-                                f"allowed in [{section}]: {', '.join(allowed)}")
-        if section in ("experiment", "master"):
-            keys = EXPERIMENT_KEYS if section == "experiment" else MASTER_KEYS
-            out = {}
-            for key, (kind, default, text) in keys.items():
-                out[key] = _coerce_simple(section, key, given[key], kind, text) if key in given else default
-            setattr(sc, section, out)
+            if key not in keys:
+                raise UserError(f"unknown key {section}.{key}{_did_you_mean(key, list(keys))}; "
+                                f"allowed in [{section}]: {', '.join(keys)}")
+        setattr(sc, section, {k: _coerce_simple(section, k, given[k], kind, text) if k in given else default
+                              for k, (kind, default, text) in keys.items()})
+    infos: Dict[str, Any] = {}
+    for role in ("plant", "controller"):
+        given = dict(data.get(role, {}))
+        if "fmu" in given:
+            info, is_ours = sections.describe(role, given, source)
+            if is_ours:
+                sections.check_sha(info, role, given, sc.warnings)
+                sc.fmus[role] = info
+                values = sections.ours_values(role, {k: v for k, v in given.items()
+                                                     if k not in sections.RESERVED}, sc.warnings)
+                infos[role] = ours.describe(info.model_name, info.path)
+            else:
+                sc.foreign[role] = info
+                values = sections.foreign_values(info, role, given, sc.warnings)
+                if role == "controller":
+                    Ts, sc.Ts_source = sections.period(info, given, values)
+                    values["sample_period"] = Ts
+                    if "sample_period_parameter" in given:
+                        values["sample_period_parameter"] = given["sample_period_parameter"]
+                    else:
+                        sc.warnings.extend(sections.period_like(info, values, Ts))
+                infos[role] = info
         else:
-            out = spec.defaults(FMU_TABLES[section].TABLE)
-            for key, value in given.items():
-                out[key] = _coerce_fmu(section, key, value)
-            setattr(sc, section, out)
+            for key in ("fmu_sha256",) + sections.PERIOD_KEYS:
+                if key in given:
+                    raise UserError(f"{role}.{key} is for a foreign FMU ({role}.fmu = PATH); our "
+                                    f"{sections.OURS[role]} FMU "
+                                    f"{'has controller.Ts' if role == 'controller' else 'has none'}")
+            values = sections.ours_values(role, given, sc.warnings)
+            infos[role] = ours.describe(sections.OURS[role])
+        setattr(sc, role, values)
+    if "disturbance" in data:
+        sc.disturbance = sections.ours_values("disturbance", data["disturbance"], sc.warnings)
+        infos["disturbance"] = ours.describe("TorqueDisturbance")
+    table = data.get("connections")
+    if table is not None:
+        for key, value in table.items():
+            if not isinstance(value, (str, dict)):
+                raise UserError(f"connections.{key} = {value!r} must be text: the output that drives the "
+                                f"input, ROLE.NAME, e.g. \"plant.q1\" (or {{from = ROLE.NAME, factor = F, "
+                                f"offset = O}})")
+        sc.connections = dict(table)
+    if (table is not None or "reference" in data) and not sc.foreign:
+        raise UserError("[connections] and [reference] are for a loop with a foreign FMU ([plant] fmu = PATH "
+                        "or [controller] fmu = PATH); our two FMUs are connected by name")
+    sc.reference = sections.reference(data.get("reference"), "controller" in sc.foreign)
     _check_experiment(sc)
-    for section in ("plant", "controller", "disturbance"):
-        values = getattr(sc, section)
-        if values is None:
-            continue
-        errors, warnings = FMU_TABLES[section].validate(values)
-        if errors:
-            raise UserError(errors[0])
-        sc.warnings.extend(warnings)
     if sc.disturbance is not None:
         _check_disturbance(sc)
+    sc.wiring = wiring.wire(infos, sc.connections or {})
+    if "controller" in sc.foreign and not sc.wiring.feedthrough:
+        sc.notes.append(f"the controller FMU {sc.foreign['controller'].path.name} declares no direct "
+                        f"feedthrough: the torque of y(t_k) acts from t_(k+1) (one sample of delay)")
     return sc
 
 
@@ -377,10 +339,9 @@ def load(name_or_path: Optional[str] = None, sets: Iterable[str] = (),
                             f"{', '.join('[' + s + ']' for s in SECTIONS)}")
     notes: List[str] = []
     if plant_fmu is not None or controller_fmu is not None:
-        from scara_cosim.cosim import foreign_scenario
         given: Dict[str, Any] = {}
         apply_overrides(given, sets, overrides)         # what the caller sets, to see what it decides
-        notes = foreign_scenario.replace_roles(data, plant_fmu, controller_fmu, given)
+        notes = sections.replace_roles(data, plant_fmu, controller_fmu, given)
     apply_overrides(data, sets, overrides)
     if path is not None and "name" not in _table(data, "experiment"):
         _table(data, "experiment")["name"] = path.name[:-len(".toml")] if path.name.endswith(".toml") else path.stem

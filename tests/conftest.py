@@ -3,11 +3,12 @@
 ``fmus`` builds ScaraPlant.fmu and DsmcController.fmu into a temporary folder
 with ``fmutools.build.build_all`` and extracts each once.  ``instantiate``
 makes fmpy ``FMU2Slave`` instances (loggingOn=True) whose log messages are
-captured per instance, and frees them when the test ends.
+captured per instance, and frees them when the test ends; an instance that
+returned fmi2Fatal is abandoned instead, never called again (fmu_lifetime).
 
 Log capture: fmpy's native logger proxy formats the variadic message and calls
-one Python callback; a single callback structure is shared by every instance
-(the proxy keeps one Python logger), and the messages are routed to the
+one Python callback (fmu_lifetime.proxied_callbacks); a single callback
+structure is shared by every instance, and the messages are routed to the
 instance by its (unique) instance name.
 """
 from __future__ import annotations
@@ -19,7 +20,6 @@ import os
 import shutil
 import signal
 import tempfile
-from ctypes import byref
 from pathlib import Path
 from typing import Any, Dict, List, NamedTuple, Tuple
 
@@ -43,15 +43,8 @@ if "MPLCONFIGDIR" not in os.environ:
 if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
     signal.signal(signal.SIGINT, signal.default_int_handler)
 
-from fmpy.fmi2 import (  # noqa: E402
-    FMU2Slave,
-    calloc,
-    fmi2CallbackAllocateMemoryTYPE,
-    fmi2CallbackFreeMemoryTYPE,
-    fmi2CallbackFunctions,
-    fmi2CallbackLoggerTYPE,
-    free,
-)
+from fmpy.fmi2 import FMU2Slave  # noqa: E402
+from fmu_lifetime import Watch, abandon, proxied_callbacks  # noqa: E402
 
 from scara_cosim.fmutools import build  # noqa: E402
 
@@ -86,15 +79,9 @@ def _logger(env, instance_name, status, category, message):
     _ROUTES.setdefault(name, []).append(msg)
 
 
-_CALLBACKS = fmi2CallbackFunctions()
-_CALLBACKS.logger = fmi2CallbackLoggerTYPE(_logger)
-_CALLBACKS.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-_CALLBACKS.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-try:
-    from fmpy.logging import addLoggerProxy
-    addLoggerProxy(byref(_CALLBACKS))
-except Exception:  # pragma: no cover - the raw (unformatted) message is still delivered
-    pass
+# through fmpy's proxy (formatted), whose one logger pointer this shares with the foreign FMUs' tests;
+# also the messages of instances made with fmpy's default callbacks, as ever
+_CALLBACKS = proxied_callbacks(_logger, fallback=True)
 
 _COUNTER = itertools.count()
 _KEEP_LOADED: List[Any] = []
@@ -122,6 +109,7 @@ class Instance:
                                modelIdentifier=fmu.md.coSimulation.modelIdentifier,
                                instanceName=self.name)
         self.slave.instantiate(loggingOn=True, callbacks=_CALLBACKS)
+        self.watch = Watch(self.slave)
         self.freed = False
 
     def vr(self, name: str) -> int:
@@ -160,11 +148,20 @@ class Instance:
     def step(self, t: float, h: float) -> None:
         self.slave.doStep(currentCommunicationPoint=t, communicationStepSize=h)
 
+    @property
+    def fatal(self) -> bool:
+        """True once a call returned fmi2Fatal (or the instance logged a fatal message)."""
+        return self.watch.fatal or any(m.status == FATAL for m in self.messages)
+
     def free(self, terminate: bool = True) -> None:
-        """fmi2Terminate (not after fmi2Fatal, or when told not to) and fmi2FreeInstance, once."""
+        """Once: fmi2Terminate (unless told not to, or after fmi2Error) and fmi2FreeInstance.  After
+        fmi2Fatal neither: FMI 2.0 allows no call at all, so the instance is abandoned (kept for good)."""
         if not self.freed:
             self.freed = True
-            if terminate and not any(m.status == FATAL for m in self.messages):
+            if self.fatal:
+                abandon(self)
+                return
+            if terminate and not self.watch.error:
                 try:
                     self.slave.terminate()
                 except Exception:

@@ -31,6 +31,8 @@ from typing import Dict, Iterable, List, Mapping, Optional, Sequence, Tuple
 import fmpy
 import pytest
 from fmpy import extract, instantiate_fmu, read_model_description
+from fmpy.fmi2 import FMU2Slave
+from fmu_lifetime import Watch, abandon, keep_alive, proxied_callbacks
 
 SOURCES = Path(__file__).resolve().parent / "foreign"
 PD_IDENTIFIER = "PdController"
@@ -353,8 +355,10 @@ class Slave:
     """One FMI 2.0 or 3.0 Co-Simulation instance of ``fmu`` in fmpy, by variable names: set, get, step.
 
     Instantiated, the ``start`` values set in initialization mode, initialized (and in step mode for 3.0).
-    ``logger``: fmpy's logger callback (FMI 2.0: env, instance, status, category, message; 3.0: env,
-    status, category, message).
+    ``logger``: fmpy's logger callback (FMI 2.0: env, instance, status, category, message, formatted by
+    fmpy's proxy through fmu_lifetime.proxied_callbacks; 3.0: env, status, category, message), kept alive
+    for the life of the process.  Once a call returned fatal the instance is never called again (``close``
+    abandons it); after an error ``close`` only frees it (fmu_lifetime).
     """
 
     def __init__(self, fmu: Path, start: Optional[Mapping[str, float]] = None, logger=None):
@@ -362,16 +366,28 @@ class Slave:
         self.v3 = self.md.fmiVersion == "3.0"
         self.vars = {v.name: v for v in self.md.modelVariables}
         self.dir = extract(fmu)
-        self.fmu = instantiate_fmu(self.dir, self.md, logger=logger)
-        if self.v3:
-            self.fmu.enterInitializationMode(startTime=0.0)
+        self.closed = False
+        if logger is not None and not self.v3:    # formatted by fmpy's proxy, without taking it from others
+            self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self.dir,
+                                 modelIdentifier=self.md.coSimulation.modelIdentifier)
+            self.fmu.instantiate(callbacks=proxied_callbacks(logger))
         else:
-            self.fmu.setupExperiment(startTime=0.0)
-            self.fmu.enterInitializationMode()
-        self.set(start or {})
-        self.fmu.exitInitializationMode()
-        if self.v3:
-            self.fmu.enterStepMode()
+            self.fmu = instantiate_fmu(self.dir, self.md, logger=logger)
+        keep_alive(self.fmu.logMessage if self.v3 else self.fmu.callbacks)
+        self.watch = Watch(self.fmu)
+        try:
+            if self.v3:
+                self.fmu.enterInitializationMode(startTime=0.0)
+            else:
+                self.fmu.setupExperiment(startTime=0.0)
+                self.fmu.enterInitializationMode()
+            self.set(start or {})
+            self.fmu.exitInitializationMode()
+            if self.v3:
+                self.fmu.enterStepMode()
+        except Exception:
+            self.close()
+            raise
 
     def set(self, values: Mapping[str, float]) -> None:
         """Set each variable (Real/Float64, Integer/Int32, Enumeration, Boolean) to its value."""
@@ -395,10 +411,23 @@ class Slave:
         """doStep from t [s] over h [s]."""
         self.fmu.doStep(t, h)
 
+    @property
+    def fatal(self) -> bool:
+        """True once a call returned fatal (the instance is abandoned, never called again)."""
+        return self.watch.fatal
+
     def close(self) -> None:
-        """Terminate, free the instance and remove its extracted folder."""
-        self.fmu.terminate()
-        self.fmu.freeInstance()
+        """Once: terminate and free the instance (after an error: only free it; after fatal: abandon it, no
+        call at all) and remove its extracted folder."""
+        if self.closed:
+            return
+        self.closed = True
+        if self.watch.fatal:
+            abandon(self)
+        else:
+            if not self.watch.error:
+                self.fmu.terminate()
+            self.fmu.freeInstance()
         shutil.rmtree(self.dir, ignore_errors=True)
 
 RELAY_UNITS = {"q1": "rad", "q2": "rad", "qd1": "rad/s", "qd2": "rad/s", "tau1": "N.m", "tau2": "N.m",

@@ -3,8 +3,8 @@ and the host process survives it.
 
 For each fault: a fresh instance, the sequence up to the wrong call (which must raise
 fmpy's FMICallException with the status of FAULTS), the messages it logged, then the
-instance is freed (no fmi2Terminate after fmi2Fatal: FMI 2.0 allows only
-fmi2FreeInstance), and a fresh plant and controller run ten Gauss-Seidel steps that must
+instance is freed, or, after fmi2Fatal, abandoned (FMI 2.0 allows no further call, not
+even fmi2FreeInstance), and a fresh plant and controller run ten Gauss-Seidel steps that must
 equal, bit for bit, the same steps run before any fault.  All in this process; the last
 test runs this whole module again in a fresh interpreter, so a heap corruption that
 would only crash the process later is caught as a failure.
@@ -24,6 +24,7 @@ from typing import Callable, Dict, List, NamedTuple
 import pytest
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import FMU2Slave
+from fmu_lifetime import abandon, abandoned
 
 OK, WARNING, DISCARD, ERROR, FATAL = 0, 1, 2, 3, 4
 P, C = "ScaraPlant", "DsmcController"
@@ -155,7 +156,8 @@ def test_fault_gives_a_non_ok_status_a_message_and_the_host_survives(fault, inst
             inst.set(**MEASURED)
             inst.step(0.0, 0.01)
             assert math.isfinite(inst.get1("tau1"))
-    inst.free(terminate=fault.status != FATAL)
+    inst.free()
+    assert (inst in abandoned()) == (fault.status == FATAL)    # after fmi2Fatal: never called again
     assert healthy(instantiate, gs) == reference
 
 
@@ -186,9 +188,11 @@ def test_messages_need_logging_on(fmus, instantiate, gs, reference):
                 run(slave)
             assert info.value.status == status
             assert len(got) == (1 if logging_on else 0), got
-            if status != FATAL:
+            if status == FATAL:
+                abandon(slave)                  # FMI 2.0 allows no call after fmi2Fatal, not even a free
+            else:
                 slave.terminate()
-            slave.freeInstance()
+                slave.freeInstance()
     assert healthy(instantiate, gs) == reference
 
 
@@ -206,8 +210,8 @@ def test_exit_initialization_mode_after_stepping_is_refused(instantiate):
 
 
 def test_all_faults_in_one_fresh_process(tmp_path):
-    """This module again in a fresh interpreter: every fault, free, re-instantiate, then garbage
-    collection and interpreter exit, without a crash (pythonfmu's extra releases after an
+    """This module again in a fresh interpreter: every fault, free or abandon, re-instantiate, then
+    garbage collection and interpreter exit, without a crash (pythonfmu's extra releases after an
     exception would show here as a segmentation fault)."""
     if os.environ.get("SCARA_FAULTS_CHILD"):
         pytest.skip("already the child process")

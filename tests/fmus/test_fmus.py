@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 from fmpy.fmi1 import FMICallException
 from fmpy.validation import validate_fmu
+from fmu_lifetime import CalledAfterFatal, abandoned
 
 from scara_cosim.controller import signals
 from scara_cosim.controller.laws import dsmc
@@ -255,22 +256,30 @@ def test_bad_values_are_refused_with_one_message(instantiate, model, params, inp
         assert w in msg.text, (w, msg.text)
 
 
-def test_host_survives_freeing_refused_instances(instantiate):
-    """Refuse, free, instantiate again, many times, then collect garbage and run normally.
+def test_host_survives_abandoning_refused_instances(instantiate):
+    """Refuse, abandon, instantiate again, many times, then collect garbage and run normally.
 
-    pythonfmu 0.7 released the slave's objects once too often after a refusal: the 4th
-    instantiation after freeing refused instances crashed the process (see fmi_shell.refuse)."""
+    A refusal is fmi2Fatal, after which FMI 2.0 allows no call at all: each refused instance is
+    abandoned (kept referenced, never reset nor freed), and a call to it is stopped before it
+    reaches the FMU.  pythonfmu 0.7 releases the slave's objects when it reports the refusal; the
+    FMU makes up for that release (fmi_runtime/shell.refuse), so the many abandoned instances leave
+    nothing freed for the garbage collector to find."""
     import gc
     for i in range(6):
         for model, params in (("DsmcController", dict(Ts=-1.0)), ("ScaraPlant", dict(rtol=0.0))):
             inst = instantiate(model)
-            refused(inst, params)
-            inst.free(terminate=False)         # after fmi2Fatal only fmi2FreeInstance
-        again = instantiate("DsmcController")  # refusal, reset, refusal, free
+            assert refused(inst, params).status == FATAL
+            inst.free()
+            assert inst in abandoned()
+        again = instantiate("DsmcController")  # refusal, then no reset: a new instance, refusal
         refused(again, dict(alpha=3.0))
-        again.slave.reset()
-        refused(again, dict(alpha=3.0))
-        again.free(terminate=False)
+        with pytest.raises(CalledAfterFatal, match="fmi2Reset called after the instance returned fatal"):
+            again.slave.reset()
+        again.free()
+        fresh = instantiate("DsmcController")
+        refused(fresh, dict(alpha=3.0))
+        fresh.free()
+        assert again in abandoned() and fresh in abandoned()
     gc.collect()
     ctrl = instantiate("DsmcController")
     ctrl.init()

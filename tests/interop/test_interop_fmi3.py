@@ -21,6 +21,7 @@ import fmpy
 import numpy as np
 import pytest
 from fmpy.validation import validate_fmu
+from fmu_lifetime import Watch, abandon, keep_alive
 
 from interop_helpers import collect, extract, gcc
 from scara_cosim import cli
@@ -158,7 +159,11 @@ def test_fmi2_and_fmi3_fmus_in_one_master(fmi3_dir, fmu_dir):
 
 
 def _status(path: Path, calls):
-    """Run ``calls`` on one FMI 3.0 instance; (the status of each call, the messages logged above OK)."""
+    """Run ``calls`` on one FMI 3.0 instance; (the status of each call, the messages logged above OK).
+
+    No call follows one that returned fatal (FMI 3.0 allows none): that instance is abandoned, kept
+    referenced for good.  The others are not freed either (as before): each stays referenced with its
+    logger callback, which the FMU keeps a pointer to (fmu_lifetime)."""
     from fmpy.fmi3 import FMU3Slave
     md = fmpy.read_model_description(str(path))
     vr = {v.name: v.valueReference for v in md.modelVariables}
@@ -166,13 +171,20 @@ def _status(path: Path, calls):
                   modelIdentifier=md.coSimulation.modelIdentifier, instanceName="x")
     msgs = []
     s.instantiate(loggingOn=True, logMessage=lambda env, st, cat, m: msgs.append((st, m.decode())))
+    keep_alive(s, s.logMessage)
+    watch = Watch(s)
     out = []
     for call in calls:
+        if watch.fatal:
+            out.append("not called")
+            continue
         try:
             call(s, vr)
             out.append("ok")
         except Exception as exc:          # fmpy's FMICallException names the status
             out.append(str(exc).rsplit("(", 1)[-1].rstrip(").").strip())
+    if watch.fatal:
+        abandon(s)
     return out, [m for st, m in msgs if st > 0]
 
 

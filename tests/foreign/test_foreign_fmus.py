@@ -1,12 +1,11 @@
-"""NOT COLLECTED (run it by hand: `.venv/bin/python -m pytest -q tests/foreign/standalone_foreign_fmus.py`): it
-crashes its own process at random, about two runs in three (SIGSEGV, fmpy's C logger proxy keeping a freed
-logger of instantiate_fmu(logger=...)), and took the whole suite down with it; to be fixed, then renamed back.
-
-The controllers written independently of scara_cosim (tests/foreign_fmus.py), each checked alone in fmpy.
+"""The controllers written independently of scara_cosim (tests/foreign_fmus.py), each checked alone in fmpy.
 
 The PD controllers' torques against the PD formula computed here, the delay of the variant without
 feedthrough, the degree controller against the C one, the bad FMUs failing as designed, and every foreign
-FMU through fmpy's validation (the arm: standalone_foreign_arm.py).  Nothing here imports scara_cosim.
+FMU through fmpy's validation (the arm: test_foreign_arm.py).  Nothing here imports scara_cosim.
+
+An instance that returned fatal (the raising controller) is never called again, not even freed, as FMI 2.0
+requires; every logger handed to fmpy stays alive for the life of the process (tests/fmu_lifetime.py).
 """
 from __future__ import annotations
 
@@ -14,15 +13,17 @@ import math
 import subprocess
 import sys
 from pathlib import Path
-from typing import Dict, List, Sequence
+from typing import Dict, List, Sequence, Tuple
 
 import fmpy
+import fmu_lifetime
 import foreign_fmus as F
 import numpy as np
 import pytest
 from fmpy import read_model_description
 from fmpy.fmi1 import FMICallException
 from fmpy.validation import validate_fmu
+from fmu_lifetime import ERROR, FATAL, CalledAfterFatal, abandoned
 from foreign_fmus import Slave
 
 TS = 0.01
@@ -199,18 +200,20 @@ def test_bad_units_declares_q1_in_metres_which_is_no_angle(folder):
     assert q1.unit == "m" and (m.m, m.rad) == (1, 0)
 
 
-def _step_until_failure(fmu: Path, logger=None) -> float:
+def _step_until_failure(fmu: Path, logger=None) -> Tuple[float, int, Slave]:
+    """Step from t = 0 until a step fails: (its start time [s] or inf, its status, the closed Slave).
+
+    After an error the instance is freed; after fatal it is abandoned, never called again (Slave.close)."""
     s = Slave(fmu, logger=logger)
-    t = 0.0
     try:
         for k in range(20):
-            t = k * TS
-            s.step(t, TS)
-    except FMICallException:
-        return t
+            try:
+                s.step(k * TS, TS)
+            except FMICallException as exc:
+                return k * TS, exc.status, s
     finally:
-        s.fmu.freeInstance()
-    return math.inf
+        s.close()
+    return math.inf, 0, s
 
 
 def test_error_controller_returns_error_with_a_logged_message_from_error_time(folder):
@@ -219,12 +222,41 @@ def test_error_controller_returns_error_with_a_logged_message_from_error_time(fo
     def logger(env, instance, status, category, message):
         messages.append((status, message.decode()))
 
-    assert _step_until_failure(F.bad_controller(folder, "error"), logger) == pytest.approx(F.FAULT_TIME)
+    t, status, s = _step_until_failure(F.bad_controller(folder, "error"), logger)
+    assert t == pytest.approx(F.FAULT_TIME) and status == ERROR
     assert messages == [(3, "controller fault at t = 0.05 s (error_time = 0.05 s)")]
+    assert not s.fatal and s not in abandoned()                 # an error: freed (no terminate)
+
+
+def test_two_loggers_alive_at_once_each_get_their_own_instances_messages(folder):
+    """fmpy's proxy formats the native messages for ONE logger pointer; the two instances' messages still
+    reach each its own logger, formatted (instantiate_fmu(logger=...) would give both to the second)."""
+    got: Dict[str, List[str]] = {"a": [], "b": []}
+
+    def logger(name):
+        return lambda env, instance, status, category, message: got[name].append(message.decode())
+
+    fmu = F.bad_controller(folder, "error")
+    a = Slave(fmu, start={"error_time": 0.02}, logger=logger("a"))
+    b = Slave(fmu, start={"error_time": 0.03}, logger=logger("b"))
+    try:
+        for s in (a, b):
+            with pytest.raises(FMICallException, match="status 3"):
+                for k in range(10):
+                    s.step(k * TS, TS)
+    finally:
+        a.close()
+        b.close()
+    assert got == {"a": ["controller fault at t = 0.02 s (error_time = 0.02 s)"],
+                   "b": ["controller fault at t = 0.03 s (error_time = 0.03 s)"]}
 
 
 def test_raising_controller_fails_its_step_from_raise_time(folder):
-    assert _step_until_failure(F.bad_controller(folder, "raise")) == pytest.approx(F.FAULT_TIME)
+    t, status, s = _step_until_failure(F.bad_controller(folder, "raise"))
+    assert t == pytest.approx(F.FAULT_TIME) and status == FATAL   # pythonfmu: an exception is fmi2Fatal
+    assert s.fatal and s in abandoned()                          # never terminated nor freed
+    with pytest.raises(CalledAfterFatal, match="fmi2Terminate called after the instance returned fatal"):
+        s.fmu.terminate()                                       # refused before it reaches the FMU
 
 
 def test_nan_controller_returns_nan_torque_from_nan_time(folder):
@@ -291,11 +323,11 @@ def test_a_second_folder_gets_a_copy_of_the_cached_build(folder, tmp_path):
 
 def test_no_foreign_source_imports_scara_cosim():
     import ast
-    sources = [Path(F.__file__), *sorted(F.SOURCES.glob("*.py"))]
+    sources = [Path(F.__file__), Path(fmu_lifetime.__file__), *sorted(F.SOURCES.glob("*.py"))]
     found = []
     for path in sources:
         for node in ast.walk(ast.parse(path.read_text())):
             names = [a.name for a in node.names] if isinstance(node, ast.Import) else \
                 [node.module or ""] if isinstance(node, ast.ImportFrom) else []
             found += [f"{path.name}: {n}" for n in names if n.split(".")[0] == "scara_cosim"]
-    assert len(sources) >= 6 and found == []
+    assert len(sources) >= 7 and found == []

@@ -16,11 +16,11 @@ from typing import Dict, Iterable, List, Optional, Sequence, Tuple
 
 import numpy as np
 
-from scara_cosim.cosim import results, runner
-from scara_cosim.cosim.master import COLUMNS, Master
+from scara_cosim import engines
+from scara_cosim.cosim import results
 from scara_cosim.fmutools import build
-from scara_cosim.fmutools.fmu_files import default_paths
 from scara_cosim.system import scenario
+from scara_cosim.system.arm import COLUMNS
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -37,10 +37,10 @@ def built_fmus(tmp_path_factory) -> Path:
     return _BUILT["dir"]
 
 
-def make_master(fmu_dir: Path) -> Master:
-    """A Master on the FMUs in ``fmu_dir``, printing nothing."""
-    paths = default_paths(fmu_dir)
-    return Master(paths["ScaraPlant"], paths["DsmcController"], echo=lambda line: None)
+def make_master(fmu_dir: Path) -> engines.Session:
+    """An engine session (our master) on the FMUs in ``fmu_dir``, printing nothing: ``m.simulate(sc, folder)``
+    runs a scenario with instances reused from run to run."""
+    return engines.Session("fmpy", fmu_dir)
 
 
 def load(name: Optional[str] = None, sets: Iterable[str] = (), stop_time: Optional[float] = 2.0):
@@ -64,13 +64,13 @@ def table(folder: Path) -> np.ndarray:
     return data
 
 
-def cosim(sc, folder: Path, fmu_dir: Path, master: Optional[Master] = None):
-    """Run ``sc`` with runner.simulate into ``folder``: (summary, result.csv rows)."""
+def cosim(sc, folder: Path, fmu_dir: Path, master: Optional[engines.Session] = None):
+    """Run ``sc`` into ``folder`` (through ``master``, else a session of its own): (summary, result.csv rows)."""
     if master is None:
         with make_master(fmu_dir) as m:
-            summary = runner.simulate(sc, folder, m)
+            summary = m.simulate(sc, folder)
     else:
-        summary = runner.simulate(sc, folder, master)
+        summary = master.simulate(sc, folder)
     assert summary["complete"] and summary["stop_reason"] == "completed", summary["message"]
     return summary, table(folder)
 

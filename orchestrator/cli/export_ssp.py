@@ -72,7 +72,7 @@ def run(args: argparse.Namespace) -> int:
         echo(f"warning: libcosim will not run this package: libcosim 0.11's SSP parser aborts on Enumeration "
              f"connectors ({', '.join(enums)}); 'scara-cosim run --engine libcosim' leaves them out")
     plant = system.by_role("plant")
-    why = ssp_fmpy.initial_state_problem(plant.values) if plant is not None and plant.ours else None
+    why = ssp_fmpy.initial_state_problem(plant.values) if plant is not None else None
     if why:
         echo(f"warning: {why}")
     if any(c.fmu is None for c in system.components):

@@ -31,6 +31,7 @@ from scara_cosim.cosim.interrupts import _SIGINT, deferred_interrupts
 from scara_cosim.errors import UserError
 from scara_cosim.fmutools import gil_calls
 from scara_cosim.fmutools.fmu_files import FmuFile, open_fmu, open_foreign
+from scara_cosim.system import ours
 from scara_cosim.system.model import Component, System
 
 _STATUS = ["ok", "warning", "discard", "error", "fatal", "pending"]
@@ -56,7 +57,6 @@ def open_file(c: Component) -> FmuFile:
     if c.fmu is None:
         raise ValueError(f"component {c.name}: no FMU file (System.with_fmus fills in ours)")
     if c.ours:
-        from scara_cosim.system import ours
         return open_fmu(Path(c.fmu), c.info.model_name, ours.table(c.info.model_name).ROWS.keys(),
                         model_exchange=c.interface == "me")
     return open_foreign(Path(c.fmu), c.name)
@@ -94,8 +94,8 @@ class Master:
         try:
             for c in system.components:
                 self.files[c.name] = open_file(c)
-            native = {c.name: c.interface == "cs" and not c.info.pythonfmu and not c.ours
-                      and not c.info.fmi_version.startswith("3.") for c in system.components}
+            native = {c.name: c.interface == "cs" and not c.info.pythonfmu and not c.info.fmi_version.startswith("3.")
+                      for c in system.components}
             self._formatting = any(native.values()) and formatted_log.acquire()
             self.formatted = {name: n and self._formatting for name, n in native.items()}
             with deferred_interrupts():
@@ -210,7 +210,8 @@ class _Run:
             inst, comp = self.inst[i], system.components[i]
             self._call(i, "setupExperiment", inst.setup, 0.0, stop)
             if comp.interface == "me":
-                inst.configure(comp.values, comp.ours)
+                inst.configure(comp.values, ours.watches_events(ours.recognise(comp.info) if comp.ours else None,
+                                                                comp.values, inst.nz > 0))
             self._starts(i, comp)
             self._call(i, "enterInitializationMode", inst.enter)
             lis = plan.init_sets.get(i, ())
@@ -277,10 +278,10 @@ class _Run:
     def _ended(self, completed: bool, reason: str, t: float, message: str) -> RunInfo:
         n_deriv = 0
         for i, c in enumerate(self.system.components):
-            inst = self.inst[i]
-            if c.ours and c.info.model_name == "ScaraPlant" and inst.state == STEPPING:
+            inst, count = self.inst[i], ours.counter(c.info.model_name) if c.ours else None
+            if count is not None and inst.state == STEPPING:
                 try:
-                    n_deriv = inst.get_integer(self.files[i].vr("n_deriv"))
+                    n_deriv = inst.get_integer(self.files[i].vr(count))
                 except Exception:
                     pass
         for inst in self.inst:

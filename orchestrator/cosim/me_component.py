@@ -103,13 +103,12 @@ class MeComponent:
     def setup(self, start: float, stop: float) -> None:
         self.start, self.stop = start, stop
 
-    def configure(self, values: Dict[str, Any], ours: bool) -> None:
+    def configure(self, values: Dict[str, Any], events: bool) -> None:
         """The solver's tolerances from the component's values (our plant's rtol, atol), and whether its event
-        indicators are watched: our plant's only with Coulomb friction (fc1 or fc2 > 0), any other's always."""
+        indicators are watched."""
         if "rtol" in values and "atol" in values:
             self.rtol, self.atol = float(values["rtol"]), float(values["atol"])
-        if ours:
-            self.with_events = self.nz > 0 and (values.get("fc1", 0.0) > 0.0 or values.get("fc2", 0.0) > 0.0)
+        self.with_events = events
 
     def enter(self) -> None:
         self.m.enterInitializationMode(tolerance=self.rtol, startTime=self.start, stopTime=self.stop)

@@ -106,7 +106,7 @@ def configuration(system: System):
     for c in system.components:
         for name, value in c.values.items():
             v = variables[c.name].get(name)
-            if v is None or not c.ours and v.causality != "parameter":
+            if v is None or v.causality != "parameter":
                 continue
             if v.type not in _TYPE3:       # an Enumeration or String of another tool's FMU: its start value stays
                 start = c.info.variables[name].start
@@ -225,18 +225,16 @@ def nesting_warnings(system: System) -> List[str]:
 
 def warnings_for(system: System) -> List[str]:
     """What the container does differently from our Gauss-Seidel run of ``system`` (one line each)."""
+    from scara_cosim.system import ours
     ctrl, plant = system.by_role("controller"), system.by_role("plant")
     if ctrl is None or plant is None:
         return []
-    if not ctrl.ours:
-        into = [k.src_var for k in system.links if k.dst == plant.name and k.src == ctrl.name]
-        feeds = bool(into) and ctrl.info.direct_feedthrough(into, ctrl.info.names("input"))
-        return [] if not feeds else [
-            "the controller FMU declares direct feedthrough: the container's master is Jacobi-style, so each "
-            "torque reaches the plant one sample late (the loop of master.algorithm = \"jacobi\")"]
-    from scara_cosim.controller import variables as controller_vars
-    if controller_vars.delay_fraction(ctrl.values) > 0.0:     # outputs independent of the current inputs
+    into = [k.src_var for k in system.links if k.dst == plant.name and k.src == ctrl.name]
+    if not ours.feeds_through(ctrl.info, ctrl.values, into):     # outputs independent of the current inputs
         return []
+    if ours.recognise(ctrl.info) is None:
+        return ["the controller FMU declares direct feedthrough: the container's master is Jacobi-style, so each "
+                "torque reaches the plant one sample late (the loop of master.algorithm = \"jacobi\")"]
     return ["controller.computation_delay = false: the container's master is Jacobi-style, so each torque "
             "reaches the plant one sample late (the loop of master.algorithm = \"jacobi\" and of "
             "computation_delay = true), and the tau/s outputs show the sample computed from the inputs just "

@@ -365,13 +365,14 @@ def _last_values(execution: Any) -> Any:
 
 
 def _n_deriv(last: Any, ex: Execution, system: System) -> int:
-    plant = next((c for c in system.components if c.ours and c.info.model_name == "ScaraPlant"), None)
-    if plant is None:
-        return 0
-    try:
-        return int(last.last_integer_values(ex.slaves[plant.name], [ex.variables[plant.name]["n_deriv"]])[0])
-    except Exception:
-        return 0
+    for c in system.components:
+        count = ours.counter(c.info.model_name) if c.ours else None
+        if count is not None:
+            try:
+                return int(last.last_integer_values(ex.slaves[c.name], [ex.variables[c.name][count]])[0])
+            except Exception:
+                return 0
+    return 0
 
 
 def as_jacobi(sc: Any) -> Any:
@@ -388,9 +389,8 @@ def as_run(system: System, echo: Callable[[str], None]) -> System:
     the fixed-step grid of a fractional delay (a note); scenario.toml records both."""
     ctrl = system.by_role("controller")
     plant = system.by_role("plant")
-    feeds = ctrl is not None and plant is not None and (ctrl.ours and ctrl.delay == 0.0 and not
-                                                        ctrl.values.get("computation_delay", False) or
-                                                        not ctrl.ours and _feedthrough(system, ctrl.name, plant.name))
+    feeds = ctrl is not None and plant is not None and ours.feeds_through(
+        ctrl.info, ctrl.values, [k.src_var for k in system.links if k.dst == plant.name and k.src == ctrl.name])
     if system.algorithm != "jacobi" and feeds:
         echo(f"warning: master.algorithm = {system.algorithm!r}: libcosim's fixed-step master is Jacobi-style, so "
              f"with controller.computation_delay = false each torque reaches the plant one sample late (as with "
@@ -408,18 +408,11 @@ def as_run(system: System, echo: Callable[[str], None]) -> System:
     return out
 
 
-def _feedthrough(system: System, ctrl: str, plant: str) -> bool:
-    c = system.component(ctrl)
-    into = [k.src_var for k in system.links if k.dst == plant and k.src == ctrl]
-    return bool(into) and c.info.direct_feedthrough(into, c.info.names("input"))
-
-
 def enumerations(system: System) -> Dict[str, List[str]]:
     """component -> its Enumeration variables.  libcosim 0.11's SSP parser aborts the process on an Enumeration
     connector or parameter (it "does not know how to handle" the type), so the package it runs leaves them
     out: they keep the FMU's start values."""
-    return {c.name: [n for n, v in c.info.variables.items() if v.type == "Enumeration"]
-            for c in system.components if not c.ours}
+    return {c.name: [n for n, v in c.info.variables.items() if v.type == "Enumeration"] for c in system.components}
 
 
 def check(system: System) -> None:
@@ -428,7 +421,7 @@ def check(system: System) -> None:
     _require()
     ssp.timing(system)
     for c in system.components:
-        if c.info.fmi_version != "2.0" and not c.ours:
+        if c.info.fmi_version != "2.0":
             raise UserError(f"{c.name}: {c.info.path.name} is an FMI {c.info.fmi_version} FMU, and libcosim 0.11 "
                             f"loads FMI 2.0 FMUs only; run it with --engine fmpy")
     for name, enums in enumerations(system).items():

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from pathlib import Path
 from types import ModuleType
-from typing import Dict, List, Optional
+from typing import Any, Dict, List, Optional
 
 from scara_cosim.fmutools import build
 from scara_cosim.fmutools.foreign import FmuInfo, Unit, Var
@@ -62,3 +62,25 @@ def recognise(info: FmuInfo) -> Optional[str]:
     if any(name not in info.variables for name in rows):
         return None
     return info.model_name
+
+
+def counter(model: str) -> Optional[str]:
+    """The Integer output that counts our model's derivative evaluations (summary.json), if it has one."""
+    return "n_deriv" if model == "ScaraPlant" else None
+
+
+def watches_events(model: Optional[str], values: Dict[str, Any], has_indicators: bool) -> bool:
+    """Whether a Model Exchange host must watch the FMU's event indicators: our plant's matter only with Coulomb
+    friction (fc1 or fc2 > 0); any other FMU's whenever it has some."""
+    if model == "ScaraPlant":
+        return has_indicators and (values.get("fc1", 0.0) > 0.0 or values.get("fc2", 0.0) > 0.0)
+    return has_indicators
+
+
+def feeds_through(info: FmuInfo, values: Dict[str, Any], outputs: List[str]) -> bool:
+    """Whether one of ``outputs`` follows the inputs set at the same instant: our controller's do unless it
+    delays its samples (computation_delay, delay_fraction); any other FMU's as its ModelStructure says."""
+    if recognise(info) == "DsmcController" or (info.model_name == "DsmcController" and info.author == AUTHOR):
+        from scara_cosim.controller import variables as controller_vars
+        return controller_vars.delay_fraction(values) == 0.0
+    return bool(outputs) and info.direct_feedthrough(outputs, info.names("input"))

@@ -15,7 +15,7 @@ import pytest
 
 from scara_cosim.analysis import estimator_loop as el, laws
 from scara_cosim.controller import estimators
-from scara_cosim.cosim import runner, setups
+from scara_cosim.cosim import setups
 from scara_cosim.system import scenario
 
 LAM, ALPHA, GAMMA, PHI = 5.0, 0.5, 0.01, 0.02
@@ -75,7 +75,7 @@ def test_prediction_matches_cosimulation_in_the_other_laws(master, law, model, t
         f"controller.Ts={ts!r}", f"controller.lambda={LAM}", f"controller.alpha={ALPHA}",
         f"controller.gamma={GAMMA}", f"controller.phi={PHI}", f"experiment.stop_time={n * ts!r}"])
     pred = el.extend(laws.analyze(LAM, ts, ALPHA, GAMMA, PHI, law, 0.0), 3, sc.controller)["models"][model]
-    summary = runner.simulate(sc, None, master)
+    summary = master.simulate(sc, None)
     assert summary["complete"], summary["message"]
     assert summary["outcome"] == pred["prediction"], (law, model, ts, summary["outcome"], summary["max_abs_s_tail"])
 
@@ -90,7 +90,7 @@ def test_prediction_matches_cosimulation(master, name, model, d, ts):
         f"controller.phi={PHI}", f"experiment.stop_time={n * ts!r}"])
     pred = el.extend(laws.analyze(LAM, ts, ALPHA, GAMMA, PHI, "thesis", d), rate,
                      sc.controller)["models"][model]["prediction"]
-    summary = runner.simulate(sc, None, master)
+    summary = master.simulate(sc, None)
     assert summary["complete"], summary["message"]
     assert summary["outcome"] == pred, (name, model, ts, summary["outcome"], pred, summary["max_abs_s_tail"])
 
@@ -105,5 +105,5 @@ def test_with_a_constant_reference_the_implicit_law_with_the_observer_agrees(mas
         f"controller.Ts={ts!r}", f"controller.lambda={LAM}", f"controller.alpha={ALPHA}",
         f"controller.gamma={GAMMA}", f"controller.phi={PHI}", f"experiment.stop_time={1000 * ts!r}"])
     pred = el.extend(laws.analyze(LAM, ts, ALPHA, GAMMA, PHI, "implicit", 0.0), 3, sc.controller)
-    summary = runner.simulate(sc, None, master)
+    summary = master.simulate(sc, None)
     assert summary["outcome"] == pred["models"]["euler"]["prediction"] == ("converged" if f < 1 else "chattering")

@@ -24,7 +24,7 @@ from __future__ import annotations
 import pytest
 
 from scara_cosim.analysis import laws, linear
-from scara_cosim.cosim import runner, setups
+from scara_cosim.cosim import setups
 from scara_cosim.system import scenario
 
 LAM, ALPHA, GAMMA, PHI = 5.0, 0.5, 0.01, 0.02
@@ -65,7 +65,7 @@ def test_prediction_matches_cosimulation(master, law, model, d, ts):
         else "controller.delay_fraction=0.0",
         f"controller.Ts={ts!r}", f"controller.lambda={LAM}", f"controller.alpha={ALPHA}",
         f"controller.gamma={GAMMA}", f"controller.phi={PHI}", f"experiment.stop_time={n * ts!r}"])
-    summary = runner.simulate(sc, None, master)
+    summary = master.simulate(sc, None)
     assert summary["complete"], summary["message"]
     assert summary["outcome"] == pred, (law, model, ts, summary["outcome"], pred, summary["max_abs_s_tail"])
 
@@ -83,5 +83,5 @@ def test_with_a_constant_reference_the_implicit_law_at_d_half_agrees(master, whi
         "controller.law=1", "controller.delay_fraction=0.5", "controller.ref_omega=0.0", f"controller.Ts={ts!r}",
         f"controller.lambda={LAM}", f"controller.alpha={ALPHA}", f"controller.gamma={GAMMA}",
         f"controller.phi={PHI}", f"experiment.stop_time={n * ts!r}"])
-    summary = runner.simulate(sc, None, master)
+    summary = master.simulate(sc, None)
     assert summary["outcome"] == pred, (which, f, summary["outcome"], pred, summary["max_abs_s_tail"])

@@ -10,7 +10,7 @@ from __future__ import annotations
 import pytest
 
 from scara_cosim.analysis import linear
-from scara_cosim.cosim import runner, setups
+from scara_cosim.cosim import setups
 from scara_cosim.system import scenario
 
 LAM, ALPHA, GAMMA, PHI = 5.0, 0.5, 0.01, 0.02
@@ -52,6 +52,6 @@ def test_prediction_matches_cosimulation(master, model, ts):
     sc = scenario.load(None, setups.overrides(SETUP[model]) + [
         f"controller.Ts={ts!r}", f"controller.lambda={LAM}", f"controller.alpha={ALPHA}",
         f"controller.gamma={GAMMA}", f"controller.phi={PHI}", f"experiment.stop_time={n * ts!r}"])
-    summary = runner.simulate(sc, None, master)
+    summary = master.simulate(sc, None)
     assert summary["complete"], summary["message"]
     assert summary["outcome"] == pred, (model, ts, summary["outcome"], pred, summary["max_abs_s_tail"])

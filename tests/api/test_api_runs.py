@@ -16,7 +16,7 @@ import orch_helpers as H
 import scara_cosim
 from scara_cosim import cli
 from scara_cosim.cosim import results
-from scara_cosim.cosim.master import COLUMNS
+from scara_cosim.system.arm import COLUMNS
 
 TIMING = ("wall_time_s", "real_time_factor")
 

@@ -22,8 +22,8 @@ from scara_cosim.analysis import laws
 from scara_cosim.controller import variables
 from scara_cosim.controller.laws import supertwisting
 from scara_cosim.cosim import direct
-from scara_cosim.cosim.master import COLUMNS
 from scara_cosim.system import scenario
+from scara_cosim.system.arm import COLUMNS
 
 S = [COLUMNS.index("s1"), COLUMNS.index("s2")]
 TODAY = {(0, 0.0): "44a47e331b941b01", (0, 0.5): "c23b10e5ab68274c", (1, 0.0): "4f3a0d3a0f282b8b",

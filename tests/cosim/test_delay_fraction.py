@@ -17,8 +17,8 @@ from fmpy.fmi1 import FMICallException
 
 import orch_helpers as H
 from scara_cosim.cosim import direct
-from scara_cosim.cosim.master import COLUMNS
 from scara_cosim.errors import UserError
+from scara_cosim.system.arm import COLUMNS
 
 EXACT = 1e-12
 TAU = [COLUMNS.index("tau1"), COLUMNS.index("tau2")]

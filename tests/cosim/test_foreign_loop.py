@@ -24,7 +24,7 @@ import pytest
 
 from orch_helpers import built_fmus
 from scara_cosim import api
-from scara_cosim.cosim import foreign_master, runner
+from scara_cosim.cosim import foreign_master
 from scara_cosim.cosim.columns import ColumnStore
 from scara_cosim.cosim.master import COLUMNS, Master
 from scara_cosim.errors import UserError
@@ -72,7 +72,7 @@ def ours_run(sc: scenario.Scenario, fmu_dir: Path):
     dist = paths["TorqueDisturbance"] if sc.disturbance is not None else None
     store = ColumnStore(COLUMNS, scenario.expected_rows(sc))
     with Master(paths["ScaraPlant"], paths["DsmcController"], echo=lambda line: None, disturbance_fmu=dist) as m:
-        summary = runner.simulate(sc, None, m, store=store)
+        summary = m.simulate(sc, None, store=store)
     return summary, store.columns()
 
 

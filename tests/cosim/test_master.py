@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 
 import orch_helpers as H
-from scara_cosim.cosim import direct, runner
-from scara_cosim.cosim.master import COLUMNS
+from scara_cosim.cosim import direct
+from scara_cosim.system.arm import COLUMNS
 
 EXACT = 1e-12          # the issue's bound for loops that are the same computation
 TAU = [COLUMNS.index("tau1"), COLUMNS.index("tau2")]
@@ -120,13 +120,13 @@ def test_run_after_reset_equals_fresh_run(tmp_path, fmu_dir):
     b = H.load("thesis-fig19", ["master.algorithm=jacobi", "plant.integrator=1",
                                 "controller.computation_delay=true"])
     with H.make_master(fmu_dir) as fresh:
-        runner.simulate(a, tmp_path / "fresh_a", fresh)
+        fresh.simulate(a, tmp_path / "fresh_a")
     with H.make_master(fmu_dir) as fresh:
-        runner.simulate(b, tmp_path / "fresh_b", fresh)
+        fresh.simulate(b, tmp_path / "fresh_b")
     with H.make_master(fmu_dir) as m:
-        runner.simulate(a, tmp_path / "r1", m)
-        runner.simulate(b, tmp_path / "r2", m)
-        runner.simulate(a, tmp_path / "r3", m)
+        m.simulate(a, tmp_path / "r1")
+        m.simulate(b, tmp_path / "r2")
+        m.simulate(a, tmp_path / "r3")
         assert m.plant is not None and m.plant.alive     # the same instances were reset, not remade
     fa = (tmp_path / "fresh_a" / "result.csv").read_bytes()
     fb = (tmp_path / "fresh_b" / "result.csv").read_bytes()
@@ -140,9 +140,9 @@ def test_reused_master_keeps_instances(tmp_path, fmu_dir):
     """Reuse means fmi2Reset of the live instances, not new ones (the point of reuse)."""
     sc = H.load(None, [], 0.1)
     with H.make_master(fmu_dir) as m:
-        runner.simulate(sc, None, m)
+        m.simulate(sc, None)
         plant, ctrl = m.plant, m.ctrl
-        runner.simulate(sc, None, m)
+        m.simulate(sc, None)
         assert m.plant is plant and m.ctrl is ctrl
 
 
@@ -151,11 +151,11 @@ def test_run_after_fmu_error_equals_fresh_run(tmp_path, fmu_dir):
     bad = H.load(None, ["plant.rtol=1e-300", "plant.atol=1e-300"])
     good = H.load(None, [])
     with H.make_master(fmu_dir) as fresh:
-        runner.simulate(good, tmp_path / "fresh", fresh)
+        fresh.simulate(good, tmp_path / "fresh")
     with H.make_master(fmu_dir) as m:
-        s = runner.simulate(bad, tmp_path / "bad", m)
+        s = m.simulate(bad, tmp_path / "bad")
         assert s["stop_reason"] == "fmu_error"
-        runner.simulate(good, tmp_path / "after", m)
+        m.simulate(good, tmp_path / "after")
     assert (tmp_path / "after" / "result.csv").read_bytes() == (tmp_path / "fresh" / "result.csv").read_bytes()
 
 
@@ -211,19 +211,19 @@ def test_fatal_instance_is_never_called_again_and_the_master_recovers(tmp_path, 
 
     good = H.load(None, [], 0.5)
     with H.make_master(fmu_dir) as fresh:
-        runner.simulate(good, tmp_path / "fresh", fresh)
+        fresh.simulate(good, tmp_path / "fresh")
     bad = H.load(None, [], 0.5)
     bad.controller["lambda"] = -5.0
     fatal, healthy = [], []
     with H.make_master(fmu_dir) as m:
         for i in range(3):                      # repeatedly: a double release would show by now
-            s = runner.simulate(bad, tmp_path / f"bad{i}", m)
+            s = m.simulate(bad, tmp_path / f"bad{i}")
             assert s["stop_reason"] == "fmu_error" and s["complete"] is False
             assert "[controller FATAL]" in s["message"] and "controller.lambda = -5.0" in s["message"]
             assert not m.ctrl.alive
             fatal.append(m.ctrl.slave)
             healthy.append(m.plant.slave)
-        runner.simulate(good, tmp_path / "after", m)
+        m.simulate(good, tmp_path / "after")
     assert len({id(x) for x in fatal}) == 3     # a new controller instance for every run
     assert [name for obj, name in calls if any(obj is f for f in fatal)] == []
     # the plant, which did not fail, was terminated and freed (or reset) as usual

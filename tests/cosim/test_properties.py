@@ -27,12 +27,12 @@ from hypothesis import HealthCheck, assume, event, given, settings, strategies a
 
 import orch_helpers as H
 from scara_cosim.controller import variables as cv
-from scara_cosim.cosim import results, runner
-from scara_cosim.cosim.master import COLUMNS
+from scara_cosim.cosim import results
 from scara_cosim.errors import UserError
 from scara_cosim.fmi_runtime import spec
 from scara_cosim.plant import dynamics, variables as pv
 from scara_cosim.system import scenario
+from scara_cosim.system.arm import COLUMNS
 
 OUTCOMES = ("converged", "chattering", "diverged")
 SETTINGS = settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
@@ -97,7 +97,7 @@ def designs(draw):
 @given(data=designs())
 def test_every_allowed_design_ends_classified_or_as_a_clean_fmu_failure(master, data):
     sc = scenario.resolve(data)                         # allowed: never refused
-    s = runner.simulate(sc, None, master)               # never raises
+    s = master.simulate(sc, None)               # never raises
     event(f"{s['stop_reason']}: {s['outcome']}")
     stop = sc.experiment["stop_time"]
     if s["stop_reason"] == "fmu_error":
@@ -194,9 +194,9 @@ def test_the_reused_master_still_equals_a_fresh_one(master, tmp_path, tmp_path_f
     """After every run above (fmi2Fatal, Discard, early stops among them) the reused Master's
     instances give bit for bit what a fresh Master gives."""
     sc = H.load(None, [], 0.5)
-    a = runner.simulate(sc, tmp_path / "reused", master)
+    a = master.simulate(sc, tmp_path / "reused")
     with H.make_master(H.built_fmus(tmp_path_factory)) as fresh:
-        b = runner.simulate(sc, tmp_path / "fresh", fresh)
+        b = fresh.simulate(sc, tmp_path / "fresh")
     assert a["complete"] and b["complete"]
     assert (tmp_path / "reused" / results.RESULT).read_bytes() == (tmp_path / "fresh" / results.RESULT).read_bytes()
 
@@ -211,7 +211,7 @@ def _peak_bytes(sc, folder, master) -> int:
     """Peak of Python and numpy allocations (tracemalloc) during one runner.simulate."""
     tracemalloc.start()
     try:
-        s = runner.simulate(sc, folder, master)
+        s = master.simulate(sc, folder)
         _, peak = tracemalloc.get_traced_memory()
     finally:
         tracemalloc.stop()

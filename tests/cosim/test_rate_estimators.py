@@ -9,8 +9,8 @@ import pytest
 import orch_helpers as H
 from scara_cosim.controller import variables as controller_vars
 from scara_cosim.cosim import direct
-from scara_cosim.cosim.master import COLUMNS
 from scara_cosim.fmi_runtime import spec
+from scara_cosim.system.arm import COLUMNS
 
 C = {n: i for i, n in enumerate(COLUMNS)}
 ESTIMATOR_ROWS = ("observer_pole", "observer_noise_ratio", "smo_pole", "smo_layer", "red_L")

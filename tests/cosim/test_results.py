@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from scara_cosim.cosim import classify, results
-from scara_cosim.cosim.master import CTRL_OUT, DIST_OUT, PLANT_OUT
+from scara_cosim.system.arm import CTRL_OUT, DIST_OUT, PLANT_OUT
 
 
 def _rows(n_rows: int, blow_up_at: int, h: float = 0.01) -> np.ndarray:

@@ -10,9 +10,9 @@ import pytest
 from fmpy import read_model_description
 
 import orch_helpers as H
-from scara_cosim.cosim import classify, results, runner
-from scara_cosim.cosim.master import COLUMNS
+from scara_cosim.cosim import classify, results
 from scara_cosim.fmutools.fmu_files import default_paths
+from scara_cosim.system.arm import COLUMNS
 
 SUMMARY_KEYS = ("outcome", "max_abs_e_tail", "max_abs_s_tail", "max_abs_tau", "t_diverged",
                 "wall_time_s", "real_time_factor", "fmu_guids", "versions")
@@ -35,7 +35,7 @@ def default_run(tmp_path_factory, fmu_dir):
     folder = tmp_path_factory.mktemp("default_run") / "out"
     sc = H.load(None, [], 2.0)
     with H.make_master(fmu_dir) as m:
-        summary = runner.simulate(sc, folder, m)
+        summary = m.simulate(sc, folder)
     return folder, summary
 
 
@@ -102,7 +102,7 @@ def test_no_folder_writes_nothing_and_summarises_the_same(default_run, fmu_dir, 
     folder, with_folder = default_run
     monkeypatch.chdir(tmp_path)
     with H.make_master(fmu_dir) as m:
-        s = runner.simulate(H.load(None, [], 2.0), None, m)
+        s = m.simulate(H.load(None, [], 2.0), None)
     assert H.folder_files(tmp_path) == []
     for key in ("outcome", "max_abs_e_tail", "max_abs_s_tail", "max_abs_tau", "rows", "t_end", "fmu_guids"):
         assert s[key] == with_folder[key], key
@@ -114,7 +114,7 @@ def test_diverging_run_stops_early_at_t_diverged(tmp_path, fmu_dir):
     sc = H.load("thesis-fig25", ["plant.integrator=1"], stop_time=None)
     assert sc.experiment["stop_time"] == 20.0
     with H.make_master(fmu_dir) as m:
-        s = runner.simulate(sc, tmp_path, m)
+        s = m.simulate(sc, tmp_path)
     assert s["outcome"] == "diverged" and s["stop_reason"] == "diverged"
     assert s["complete"] is True                         # a diverged run is a finished experiment
     assert s["t_diverged"] is not None and 0 < s["t_diverged"] < 20.0
@@ -156,7 +156,7 @@ def test_plant_failure_mid_run(tmp_path, fmu_dir, monkeypatch):
     monkeypatch.setattr(classify, "S_BOUND", math.inf)
     sc = H.load("thesis-fig25", ["master.algorithm=jacobi", "plant.integrator=1"], stop_time=None)
     with H.make_master(fmu_dir) as m:
-        s = runner.simulate(sc, tmp_path, m)
+        s = m.simulate(sc, tmp_path)
     data = _assert_failed_run(tmp_path, s, 5.4)
     assert len(data) == 28 and s["rows"] == 28
     assert "[plant ERROR]" in s["message"] and "acceleration not finite" in s["message"]
@@ -168,7 +168,7 @@ def test_plant_failure_at_the_first_step(tmp_path, fmu_dir):
     """A tolerance no double can meet: the plant's first step fails (fmi2Discard)."""
     sc = H.load(None, ["plant.rtol=1e-300", "plant.atol=1e-300"])
     with H.make_master(fmu_dir) as m:
-        s = runner.simulate(sc, tmp_path, m)
+        s = m.simulate(sc, tmp_path)
     data = _assert_failed_run(tmp_path, s, 0.0)
     assert len(data) == 1
     assert "[plant ERROR] plant: step from t = 0.0 s to 0.01 s failed" in s["message"]
@@ -178,9 +178,9 @@ def test_a_rerun_into_the_same_folder_replaces_the_old_result(tmp_path, fmu_dir)
     """A failed run after a good one leaves no stale result.csv; a good one after a failed one
     no stale result.partial.csv."""
     with H.make_master(fmu_dir) as m:
-        runner.simulate(H.load(None, []), tmp_path, m)
+        m.simulate(H.load(None, []), tmp_path)
         assert (tmp_path / results.RESULT).is_file()
-        runner.simulate(H.load(None, ["plant.rtol=1e-300", "plant.atol=1e-300"]), tmp_path, m)
+        m.simulate(H.load(None, ["plant.rtol=1e-300", "plant.atol=1e-300"]), tmp_path)
         assert not (tmp_path / results.RESULT).exists() and (tmp_path / results.PARTIAL).is_file()
-        runner.simulate(H.load(None, []), tmp_path, m)
+        m.simulate(H.load(None, []), tmp_path)
         assert (tmp_path / results.RESULT).is_file() and not (tmp_path / results.PARTIAL).exists()

@@ -27,9 +27,9 @@ import pytest
 import fmusim_host
 from interop_helpers import load, ours
 from scara_cosim import cli
-from scara_cosim.cosim.master import COLUMNS
 from scara_cosim.fmutools import build_fmi3, build_me
 from scara_cosim.interop import container
+from scara_cosim.system.arm import COLUMNS
 
 STOP, DT = 2.0, 0.01
 GRID = np.arange(201) * DT

@@ -21,11 +21,11 @@ from fmpy.validation import validate_fmu
 
 from interop_helpers import extract, gcc, load, ours
 from scara_cosim import cli
-from scara_cosim.cosim.master import COLUMNS
 from scara_cosim.fmutools import build, native_host
 from scara_cosim.fmutools.fmu_files import default_paths
 from scara_cosim.interop import container
 from scara_cosim.system import scenario
+from scara_cosim.system.arm import COLUMNS
 
 TOL = 1e-9
 HERE = Path(__file__).resolve().parent

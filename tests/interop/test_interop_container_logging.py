@@ -22,11 +22,11 @@ import pytest
 
 from interop_helpers import extract, gcc, ours
 from scara_cosim import cli
-from scara_cosim.cosim.master import COLUMNS
 from scara_cosim.fmutools import build, build_fmi3, native_host
 from scara_cosim.fmutools.fmu_files import default_paths
 from scara_cosim.interop import container
 from scara_cosim.system import scenario
+from scara_cosim.system.arm import COLUMNS
 
 HERE = Path(__file__).resolve().parent
 TOL = 1e-9

@@ -30,10 +30,10 @@ import scara_cosim
 from interop_helpers import col, libcosim, load, max_diff, ours
 from scara_cosim import cli
 from scara_cosim.cosim import results
-from scara_cosim.cosim.master import COLUMNS
 from scara_cosim.errors import UserError
 from scara_cosim.fmutools.fmu_files import default_paths
 from scara_cosim.interop import libcosim_engine, ssp
+from scara_cosim.system.arm import COLUMNS
 
 TOL = 1e-9
 CASES = {   # name: (overrides, the M they need)

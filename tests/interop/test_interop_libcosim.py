@@ -23,10 +23,10 @@ import pytest
 from interop_helpers import col, libcosim, load, max_diff, ours
 from scara_cosim import cli
 from scara_cosim.cosim import results
-from scara_cosim.cosim.master import COLUMNS
 from scara_cosim.errors import UserError
 from scara_cosim.fmutools.fmu_files import default_paths
 from scara_cosim.interop import libcosim_engine, ssp
+from scara_cosim.system.arm import COLUMNS
 
 TOL = 1e-9
 # every parameter type, values away from the defaults, so that a parameter libcosim failed to

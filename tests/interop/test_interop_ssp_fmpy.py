@@ -15,11 +15,11 @@ from fmpy.ssp.simulation import simulate_ssp
 
 import scara_cosim
 from interop_helpers import ours
-from scara_cosim.cosim.master import COLUMNS
 from scara_cosim.errors import UserError
 from scara_cosim.fmutools.fmu_files import default_paths
 from scara_cosim.interop import ssp, ssp_fmpy
 from scara_cosim.system import scenario
+from scara_cosim.system.arm import COLUMNS
 
 TOL = 1e-9
 PLANT = ("q1", "q2", "qd1", "qd2", "qdd1", "qdd2", "E_kin", "E_pot", "E_total", "x_tip", "y_tip")

@@ -41,7 +41,7 @@ def test_a_small_study_writes_its_files_and_reads_the_rates_back(fmu_dir, tmp_pa
 
 def test_rate_error_is_infinite_for_a_run_that_blew_up():
     sc = H.load(None, [], 1.0)
-    from scara_cosim.cosim.master import COLUMNS
+    from scara_cosim.system.arm import COLUMNS
     rows = np.zeros((11, len(COLUMNS)))
     rows[:, 0] = np.linspace(0, 1, 11)
     rows[-3, COLUMNS.index("s1")] = np.nan

@@ -123,19 +123,20 @@ class Tracking(Judge):
         self.taus = [(_col(system, s), s.factor, s.offset) for s in o.commands]
         self.e = [i for i, c in enumerate(system.columns) if c.kind == "error"]
         self.omega = o.omega
+        self.bound = o.bound
         self._series = array("d")          # t, e1, e2, tau1, tau2 [s, rad, N.m] of every row
 
     def bad(self, row: Any) -> bool:
-        (i1, a1, b1), (i2, a2, b2) = self.angles
-        if not (abs(a1 * row[i1] + b1) < classify.Q_BOUND and abs(a2 * row[i2] + b2) < classify.Q_BOUND):
+        bound = self.bound
+        if not all(abs(a * row[i] + b) < bound for i, a, b in self.angles):
             return True
         return not all(math.isfinite(a * row[i] + b) for i, a, b in self.taus)
 
     def update(self, block: np.ndarray) -> None:
         n = len(block)
-        cols = [block[:, 0]] + [block[:, 1 + i] for i in self.e]
-        cols += [a * block[:, 1 + i] + b for i, a, b in self.taus]
-        cols += [np.zeros(n)] * (2 - len(self.taus))
+        cols = [block[:, 0]] + [block[:, 1 + i] for i in self.e[:2]] + [np.zeros(n)] * (2 - len(self.e[:2]))
+        cols += [a * block[:, 1 + i] + b for i, a, b in self.taus[:2]]
+        cols += [np.zeros(n)] * (2 - len(self.taus[:2]))
         self._series.frombytes(np.ascontiguousarray(np.column_stack(cols)).tobytes())
 
     def series(self) -> np.ndarray:

@@ -82,6 +82,12 @@ def _computed(w: "_Writer", system: System, layout: "Layout", t: str, depth: int
         if col.kind != "reference":
             continue
         ref = system.outcome.references[col.index]
+        if ref.source is not None:
+            src = layout.pos[(ref.source.component, ref.source.variable)]
+            w.bind(f"RA{col_i}", ref.source.factor)
+            w.bind(f"RO{col_i}", ref.source.offset)
+            w.line(depth, f"ROW[{col_i}] = RA{col_i} * ROW[{src}] + RO{col_i}")
+            continue
         if ref.omega not in omegas:
             omegas[ref.omega] = f"_c{len(omegas)}"
             w.bind(f"W{len(omegas) - 1}", ref.omega)

@@ -99,11 +99,13 @@ class Signal:
 
 @dataclass(frozen=True)
 class Reference:
-    """The reference of a tracked signal: offset - amp cos(omega t) [SI units of the signal; omega in rad/s]."""
+    """The reference of a tracked signal: offset - amp cos(omega t) [SI units of the signal; omega in rad/s], or,
+    with ``source``, another output (in SI units)."""
 
     offset: float
     amp: float
     omega: float
+    source: Optional[Signal] = None
 
 
 @dataclass
@@ -125,6 +127,7 @@ class Outcome:
     errors: Tuple[Signal, ...] = ()
     phi: float = 0.0
     omega: float = 0.0
+    bound: float = 50.0                 # |tracked| beyond which a run has diverged (the joint angles' 50 rad)
 
 
 @dataclass
@@ -178,3 +181,29 @@ class System:
         comps = tuple(c if c.fmu is not None else replace(c, fmu=Path(paths[c.info.model_name]))
                       for c in self.components)
         return replace(self, components=comps)
+
+
+def default_order(components: Tuple[Component, ...], links: Tuple[Link, ...]) -> Tuple[str, ...]:
+    """Gauss-Seidel's exchange order of a loop: a component that may compute an output from the inputs just set
+    comes before the components it feeds, so that they take its newest outputs; the plant's outputs, and those
+    of a component whose model description says they depend on no input, are known from their last step and
+    order nothing.  Ties (and any loop of such dependencies left) go by the declared order."""
+    index = {c.name: i for i, c in enumerate(components)}
+
+    def orders(c: Component) -> bool:
+        if c.role == "plant" or not c.info.names("input"):
+            return False
+        feed = [c.info.feedthrough.get(n, None) for n in c.output_names()]
+        return not feed or any(d is None or d for d in feed)
+
+    ordering = {c.name: orders(c) for c in components}
+    need = {c.name: {k.src for k in links if k.dst == c.name and k.src != c.name and ordering[k.src]}
+            for c in components}
+    out: List[str] = []
+    left = [c.name for c in components]
+    while left:
+        ready = [n for n in left if not (need[n] - set(out))] or [left[0]]
+        pick = min(ready, key=lambda n: index[n])
+        out.append(pick)
+        left.remove(pick)
+    return tuple(out)

@@ -55,8 +55,10 @@ EXPERIMENT_KEYS: Dict[str, Tuple[type, Any, str]] = {
 MASTER_KEYS: Dict[str, Tuple[type, Any, str]] = {
     "algorithm": (str, "gauss-seidel", " or ".join(f'"{a}"' for a in ALGORITHMS)),
 }
-SECTIONS = ("experiment", "master", "plant", "controller", "disturbance", "connections", "reference")
-OPTIONAL_SECTIONS = ("disturbance", "connections", "reference")   # absent: None, and not in scenario.toml
+SECTIONS = ("experiment", "master", "plant", "controller", "disturbance", "connections", "reference", "components",
+            "outcome")
+# absent: not in scenario.toml
+OPTIONAL_SECTIONS = ("disturbance", "connections", "reference", "components", "outcome")
 
 
 @dataclass
@@ -77,6 +79,11 @@ class Scenario:
     reference: Optional[Dict[str, float]] = None
     foreign: Dict[str, Any] = field(default_factory=dict)
     fmus: Dict[str, Any] = field(default_factory=dict)     # role -> FmuInfo of our model given by its file
+    # [components.NAME]: more components (a sensor, a second controller): name -> their values, and the step of
+    # each [s] (``step``); their FMUs' descriptions are in ``fmus`` (ours) or ``foreign``
+    components: Dict[str, Dict[str, Any]] = field(default_factory=dict)
+    steps: Dict[str, float] = field(default_factory=dict)
+    outcome: Optional[Dict[str, Any]] = None                # [outcome], checked (system/sections.py outcome)
     wiring: Any = None              # system/wiring.py Wiring: the links, the angles and torques
     fmu_dir: Optional[str] = None   # the FMUs of our own models to run (an SSP package's), else the default
     Ts_source: str = "controller.Ts"
@@ -111,6 +118,15 @@ class Scenario:
             out["connections"] = dict(self.connections)
         if self.reference is not None:
             out["reference"] = dict(self.reference)
+        if self.components:
+            out["components"] = {}
+            for name, values in self.components.items():
+                info = self.fmus.get(name) or self.foreign[name]
+                out["components"][name] = {"fmu": str(info.path), "fmu_sha256": info.sha256, **values}
+                if name in self.steps:
+                    out["components"][name]["step"] = self.steps[name]
+        if self.outcome is not None:
+            out["outcome"] = dict(self.outcome)
         return out
 
     def to_toml(self) -> str:
@@ -184,6 +200,15 @@ def resolve(data: Dict[str, Any], source: Optional[str] = None) -> Scenario:
     if "disturbance" in data:
         sc.disturbance = sections.ours_values("disturbance", data["disturbance"], sc.warnings)
         infos["disturbance"] = ours.describe("TorqueDisturbance")
+    for name, given in data.get("components", {}).items():
+        info, values, step = sections.component(name, given, source, sc.warnings)
+        (sc.fmus if info.model_name in ours.MODELS and ours.recognise(info) else sc.foreign)[name] = info
+        infos[name] = ours.describe(info.model_name, info.path) if name in sc.fmus else info
+        sc.components[name] = values
+        if step is not None:
+            sc.steps[name] = step
+    if "outcome" in data:
+        sc.outcome = sections.outcome(data["outcome"], infos)
     table = data.get("connections")
     if table is not None:
         for key, value in table.items():
@@ -199,7 +224,7 @@ def resolve(data: Dict[str, Any], source: Optional[str] = None) -> Scenario:
     _check_experiment(sc)
     if sc.disturbance is not None:
         _check_disturbance(sc)
-    sc.wiring = wiring.wire(infos, sc.connections or {})
+    sc.wiring = wiring.wire(infos, sc.connections or {}, angles=not (sc.outcome or {}).get("tracked"))
     if "controller" in sc.foreign and not sc.wiring.feedthrough:
         sc.notes.append(f"the controller FMU {sc.foreign['controller'].path.name} declares no direct "
                         f"feedthrough: the torque of y(t_k) acts from t_(k+1) (one sample of delay)")
@@ -368,7 +393,12 @@ def expected_rows(sc: Scenario) -> int:
 
 
 def _override(data: Dict[str, Any], section: str, key: str, value: Any, what: str) -> None:
-    """Put one override into the raw sections (checked with everything else by ``resolve``)."""
+    """Put one override into the raw sections (checked with everything else by ``resolve``); a component of
+    [components.NAME] is set by its name (``sensor.resolution=...``)."""
+    extra = data.get("components")
+    if section not in SECTIONS and isinstance(extra, dict) and isinstance(extra.get(section), dict):
+        extra[section][key] = value
+        return
     if section not in SECTIONS:
         raise UserError(f"{what}: unknown section {section!r}{_did_you_mean(section, SECTIONS)}; "
                         f"allowed: {', '.join(SECTIONS)}")

@@ -282,3 +282,101 @@ def replace_roles(data: Dict[str, Any], plant_fmu: Any, controller_fmu: Any,
         new["fmu"] = resolved
         data[role] = new
     return notes
+
+
+STEP_KEY = "step"        # [components.NAME] step = its communication step [s] (default: the plant's)
+OUTCOME_KEYS = ("rule", "tracked", "reference", "commands", "bound")
+RULES = ("tracking", "sliding", "none")
+
+
+def component(name: str, given: Any, source: Optional[str], warnings: List[str]
+              ) -> Tuple[FmuInfo, Dict[str, Any], Optional[float]]:
+    """(the FMU's description, its values, its step [s] or None) of the section [components.NAME]."""
+    if not isinstance(given, dict):
+        raise UserError(f"[components.{name}] must be a table of key = value lines")
+    if not name or not all(ch.isalnum() or ch in "_-" for ch in name) or name in FMU_TABLES or name in (
+            "experiment", "master", "connections", "reference", "components", "outcome"):
+        raise UserError(f"[components.{name}]: a component's name is letters, digits, '_' or '-', and not one of "
+                        f"plant, controller, disturbance or a section's name")
+    if "fmu" not in given:
+        raise UserError(f"[components.{name}] needs fmu = PATH (the FMU of that component)")
+    info, _ = describe(name, given, source)
+    model = ours.recognise(info)
+    rest = {k: v for k, v in given.items() if k != STEP_KEY}
+    if model is not None:
+        role = next(r for r, m in OURS.items() if m == model)
+        check_sha(info, name, given, warnings)
+        values = ours_values(role, {k: v for k, v in rest.items() if k not in RESERVED}, warnings)
+    else:
+        values = foreign_values(info, name, rest, warnings)
+    step = None
+    if STEP_KEY in given:
+        step = coerce_simple(name, STEP_KEY, given[STEP_KEY], float, "(0, inf) s")
+        if not (math.isfinite(step) and step > 0):
+            raise UserError(f"{name}.{STEP_KEY} = {given[STEP_KEY]!r} is outside (0, inf) s")
+    return info, values, step
+
+
+def _signal_name(text: Any, key: str, infos: Dict[str, FmuInfo]) -> str:
+    names = list(infos)
+    if not isinstance(text, str) or "." not in text or text.split(".", 1)[0] not in infos:
+        raise UserError(f"outcome.{key}: {text!r} must be COMPONENT.OUTPUT with COMPONENT one of {', '.join(names)}")
+    comp, var = text.split(".", 1)
+    v = infos[comp].variables.get(var)
+    if v is None or v.causality != "output" or v.type != "Real":
+        outs = [n for n, x in infos[comp].variables.items() if x.causality == "output" and x.type == "Real"]
+        raise UserError(f"outcome.{key}: {text!r} is not a Real output of {comp}{did_you_mean(var, outs)}; its "
+                        f"Real outputs: {', '.join(outs) or 'none'}")
+    return text
+
+
+def outcome(given: Any, infos: Dict[str, FmuInfo]) -> Dict[str, Any]:
+    """[outcome]: what the loop's outcome is judged on, checked against the components' outputs.
+
+    rule       "tracking" (default), "sliding" (our controller's s) or "none" (completed or failed only);
+    tracked    the signals that must follow their references, ["COMPONENT.OUTPUT", ...] (their SI units);
+    reference  one per tracked signal: a number (a set point), "COMPONENT.OUTPUT" (a signal), or
+               {offset = O, amp = A, omega = W} (O - A cos(W t)); default: [reference]'s cosines;
+    commands   the outputs whose switching is judged (default: what the controller drives the plant with);
+    bound      the divergence bound on |tracked| (default 50, the joint angles' bound in rad)."""
+    if not isinstance(given, dict):
+        raise UserError("[outcome] must be a table of key = value lines")
+    for key in given:
+        if key not in OUTCOME_KEYS:
+            raise UserError(f"unknown key outcome.{key}{did_you_mean(key, OUTCOME_KEYS)}; allowed in [outcome]: "
+                            f"{', '.join(OUTCOME_KEYS)}")
+    out: Dict[str, Any] = {"rule": given.get("rule", "tracking")}
+    if out["rule"] not in RULES:
+        raise UserError(f"outcome.rule = {out['rule']!r} is not one of {', '.join(RULES)}"
+                        f"{did_you_mean(str(out['rule']), RULES)}")
+    for key in ("tracked", "commands"):
+        if key in given:
+            vals = given[key] if isinstance(given[key], list) else [given[key]]
+            out[key] = [_signal_name(v, key, infos) for v in vals]
+    if "reference" in given:
+        refs = given["reference"] if isinstance(given["reference"], list) else [given["reference"]]
+        if len(refs) != len(out.get("tracked", [])):
+            n = len(out.get("tracked", []))
+            raise UserError(f"outcome.reference has {len(refs)} entries and outcome.tracked {n}: give one "
+                            f"reference per tracked signal")
+        checked: List[Any] = []
+        for r in refs:
+            if isinstance(r, str):
+                checked.append(_signal_name(r, "reference", infos))
+            elif isinstance(r, dict):
+                extra = set(r) - {"offset", "amp", "omega"}
+                if extra:
+                    raise UserError(f"outcome.reference {r!r}: unknown keys {', '.join(sorted(extra))}; allowed: "
+                                    f"offset, amp, omega")
+                checked.append({k: coerce_simple("outcome.reference", k, r.get(k, 0.0), float, "a finite number")
+                                for k in ("offset", "amp", "omega")})
+            else:
+                checked.append(coerce_simple("outcome", "reference", r, float, "a number, COMPONENT.OUTPUT or "
+                                             "{offset, amp, omega}"))
+        out["reference"] = checked
+    if "bound" in given:
+        b = coerce_simple("outcome", "bound", given["bound"], float, "(0, inf)")
+        if not (math.isfinite(b) and b > 0):
+            raise UserError(f"outcome.bound = {given['bound']!r} is outside (0, inf)")
+        out["bound"] = b
+    return out

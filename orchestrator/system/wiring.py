@@ -4,13 +4,15 @@ By default by name: every controller input takes the plant output of the same na
 qd2), every plant input the controller output of the same name (tau1, tau2), and a
 ``[disturbance]``'s d1, d2 drive the plant's tau_dist1, tau_dist2.  A ``[connections]`` table
 adds or replaces connections, ``"controller.angle1" = "plant.q1"``: the input on the left, the
-output that drives it on the right.  Each connection carries the linear map between the two
-ends' declared units (``foreign.conversion``).
+output that drives it on the right, each named COMPONENT.VARIABLE (plant, controller, disturbance,
+or a component of [components.NAME]: a sensor between the plant and the controller, a second
+controller).  Each connection carries the linear map between the two ends' declared units
+(``foreign.conversion``).
 
 What the loop requires is checked here, before any FMU is instantiated: every controller input
-is driven, at least one plant input is driven by the controller, every name exists with the
-right causality and type, no input is driven twice.  Each refusal is one line that lists what
-the FMU has.
+is driven, a plant input is driven, every name exists with the right causality and type, no input
+is driven twice; and, for an outcome judged on the joint angles, the plant's q1, q2.  Each refusal
+is one line that lists what the FMU has.
 """
 from __future__ import annotations
 
@@ -57,7 +59,8 @@ def _var(info: FmuInfo, role: str, name: str, causality: str) -> Var:
     return var
 
 
-def _source(dst: str, value: object, given: Dict[Tuple[str, str], Tuple[float, float]]) -> str:
+def _source(dst: str, value: object, given: Dict[Tuple[str, str], Tuple[float, float]],
+            names: Tuple[str, ...] = ROLES) -> str:
     """The output of a [connections] entry: ``"plant.q1"``, or ``{from = "plant.q1", factor = F, offset = O}``
     (dst = F * src + O, in place of the conversion the two units give; what an SSP package's
     ``ssc:LinearTransformation`` says)."""
@@ -71,28 +74,31 @@ def _source(dst: str, value: object, given: Dict[Tuple[str, str], Tuple[float, f
     for x in (f, o):
         if isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x):
             raise UserError(f"[connections] {dst!r}: factor and offset must be finite numbers (got {x!r})")
-    given[_split(dst, "input")] = (float(f), float(o))
+    given[_split(dst, "input", names)] = (float(f), float(o))
     return str(value["from"])
 
 
-def _split(text: str, what: str) -> Tuple[str, str]:
+def _split(text: str, what: str, names: Tuple[str, ...] = ROLES) -> Tuple[str, str]:
     if not isinstance(text, str) or "." not in text:
-        raise UserError(f"[connections] {what} {text!r} must be ROLE.NAME with ROLE one of {', '.join(ROLES)}")
+        raise UserError(f"[connections] {what} {text!r} must be COMPONENT.NAME with COMPONENT one of "
+                        f"{', '.join(names)}")
     role, name = text.split(".", 1)
-    if role not in ROLES:
-        raise UserError(f"[connections] {what} {text!r}: unknown component {role!r}{did_you_mean(role, list(ROLES))}; "
-                        f"allowed: {', '.join(ROLES)}")
+    if role not in names:
+        raise UserError(f"[connections] {what} {text!r}: unknown component {role!r}{did_you_mean(role, list(names))}; "
+                        f"allowed: {', '.join(names)}")
     return role, name
 
 
-def wire(fmus: Dict[str, FmuInfo], table: Dict[str, str]) -> Wiring:
-    """The connections of the loop ``fmus`` (role -> description; "disturbance" optional) with the
-    ``[connections]`` table applied; UserError in one line for a loop that cannot run."""
+def wire(fmus: Dict[str, FmuInfo], table: Dict[str, str], angles: bool = True) -> Wiring:
+    """The connections of the loop ``fmus`` (component name -> description: plant, controller, an optional
+    disturbance, any others) with the ``[connections]`` table applied; UserError in one line for a loop that
+    cannot run.  ``angles``: the outcome is judged on the joint angles (the plant must have q1, q2)."""
     plant, ctrl = fmus["plant"], fmus["controller"]
     dist = fmus.get("disturbance")
+    names = tuple(fmus)
     chosen: Dict[Tuple[str, str], Tuple[str, str]] = {}      # (dst role, dst) -> (src role, src)
     given_map: Dict[Tuple[str, str], Tuple[float, float]] = {}   # (dst role, dst) -> (factor, offset) given
-    table = {k: _source(k, v, given_map) for k, v in table.items()}
+    table = {k: _source(k, v, given_map, names) for k, v in table.items()}
     p_out, c_out = set(plant.names("output")), set(ctrl.names("output"))
     for name in ctrl.names("input"):
         if name in p_out:
@@ -102,18 +108,18 @@ def wire(fmus: Dict[str, FmuInfo], table: Dict[str, str]) -> Wiring:
             chosen[("plant", name)] = ("controller", name)
     if dist is not None:
         p_in = plant.names("input")
-        given = {_split(k, "input")[1] for k in table if _split(k, "input")[0] == "plant"}
+        given = {_split(k, "input", names)[1] for k in table if _split(k, "input", names)[0] == "plant"}
         targets = [(i, o) for i, o in DIST_LINKS if i in p_in or i in given]
-        if not targets and not any(_split(v, "output")[0] == "disturbance" for v in table.values()):
+        if not targets and not any(_split(v, "output", names)[0] == "disturbance" for v in table.values()):
             raise UserError(f"the [disturbance] section needs plant inputs tau_dist1, tau_dist2 for the disturbance "
                             f"torques, but the plant FMU {plant.path.name} has none (its inputs: "
                             f"{', '.join(p_in) or 'none'}); remove [disturbance], or connect them in [connections]")
         for i, o in targets:
             chosen[("plant", i)] = ("disturbance", o)
     for dst_text, src_text in table.items():
-        d_role, d_name = _split(dst_text, "input")
-        s_role, s_name = _split(src_text, "output")
-        if d_role == "disturbance":
+        d_role, d_name = _split(dst_text, "input", names)
+        s_role, s_name = _split(src_text, "output", names)
+        if d_role == "disturbance" and not fmus["disturbance"].names("input"):
             raise UserError(f"[connections] {dst_text!r}: the disturbance FMU has no inputs")
         if s_role == "disturbance" and dist is None:
             raise UserError(f"[connections] {dst_text!r} = {src_text!r}: the scenario has no [disturbance] section")
@@ -138,13 +144,13 @@ def wire(fmus: Dict[str, FmuInfo], table: Dict[str, str]) -> Wiring:
                             f"output {name}; connect one in [connections], e.g. \"plant.{name}\" = "
                             f"\"controller.NAME\" (its outputs: {', '.join(ctrl.names('output')) or 'none'})")
     into_plant = [k for k in links if k.dst == "plant" and k.src == "controller"]
-    if not into_plant:
+    if not any(k.dst == "plant" for k in links):
         raise UserError(f"no controller output drives the plant: the plant FMU {plant.path.name} has the inputs "
                         f"{', '.join(plant.names('input')) or 'none'} and the controller FMU {ctrl.path.name} the "
                         f"outputs {', '.join(ctrl.names('output')) or 'none'}; connect them in [connections], "
                         f"e.g. \"plant.tau1\" = \"controller.{(ctrl.names('output') or ['torque1'])[0]}\"")
-    return Wiring(tuple(links), _signals(plant, ("q1", "q2"), "rad", links, "angles"),
-                  _rates(plant, links), _torques(into_plant, ctrl),
+    return Wiring(tuple(links), _signals(plant, ("q1", "q2"), "rad", links, "angles") if angles else (),
+                  _rates(plant, links) if angles else (), _torques(into_plant, ctrl),
                   ctrl.direct_feedthrough([k.src_var for k in into_plant], ctrl.names("input")))
 
 

@@ -77,16 +77,26 @@ class Sliding(Judge):
         self.tau = [_col(system, s) for s in o.commands]
         self.phi, self.omega = o.phi, o.omega
         self.stats = self._stats(self.stop_time)
+        self.bad = self._bounds()            # type: ignore[method-assign]
+
+    def _bounds(self) -> Any:
+        """The row check as one closure (it runs at every row): classify.out_of_bounds on q1, q2, s1, s2."""
+        q1, q2, s1, s2 = self.q1, self.q2, self.s1, self.s2
+        QB, SB = classify.Q_BOUND, classify.S_BOUND
+        if self.plain:
+            def bad(row: Any) -> bool:
+                return not (abs(row[q1]) < QB and abs(row[q2]) < QB and abs(row[s1]) < SB and abs(row[s2]) < SB)
+            return bad
+        a1, b1, a2, b2 = self.ab
+
+        def bad_scaled(row: Any) -> bool:
+            return not (abs(a1 * row[q1] + b1) < QB and abs(a2 * row[q2] + b2) < QB
+                        and abs(row[s1]) < SB and abs(row[s2]) < SB)
+        return bad_scaled
 
     @staticmethod
     def _stats(t_end: float) -> classify.TailStats:
         return classify.TailStats(t_tail=(1 - classify.TAIL) * t_end, t_mid=(1 - classify.TAIL / 2) * t_end)
-
-    def bad(self, row: Any) -> bool:
-        if self.plain:
-            return classify.out_of_bounds(row[self.q1], row[self.q2], row[self.s1], row[self.s2])
-        a1, b1, a2, b2 = self.ab
-        return classify.out_of_bounds(a1 * row[self.q1] + b1, a2 * row[self.q2] + b2, row[self.s1], row[self.s2])
 
     def update(self, block: np.ndarray) -> None:
         self._update(self.stats, block)

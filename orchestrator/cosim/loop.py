@@ -77,32 +77,31 @@ class Layout:
 
 def _computed(w: "_Writer", system: System, layout: "Layout", t: str, depth: int) -> None:
     """The lines that compute the reference and error columns into ROW at time ``t``."""
-    omegas: Dict[float, str] = {}
     for col_i, col in layout.computed:
         if col.kind != "reference":
             continue
-        ref = system.outcome.references[col.index]
+        q = col.index
+        ref = system.outcome.references[q]
         if ref.source is not None:
             src = layout.pos[(ref.source.component, ref.source.variable)]
-            w.bind(f"RA{col_i}", ref.source.factor)
-            w.bind(f"RO{col_i}", ref.source.offset)
+            w.value(f"RA{col_i}", lambda sy, q=q: sy.outcome.references[q].source.factor, system)
+            w.value(f"RO{col_i}", lambda sy, q=q: sy.outcome.references[q].source.offset, system)
             w.line(depth, f"ROW[{col_i}] = RA{col_i} * ROW[{src}] + RO{col_i}")
             continue
-        if ref.omega not in omegas:
-            omegas[ref.omega] = f"_c{len(omegas)}"
-            w.bind(f"W{len(omegas) - 1}", ref.omega)
-            w.line(depth, f"_c{len(omegas) - 1} = cos(W{len(omegas) - 1} * {t})")
-        w.bind(f"RO{col_i}", ref.offset)
-        w.bind(f"RA{col_i}", ref.amp)
-        w.line(depth, f"ROW[{col_i}] = RO{col_i} - RA{col_i} * {omegas[ref.omega]}")
+        w.value(f"W{col_i}", lambda sy, q=q: sy.outcome.references[q].omega, system)
+        w.line(depth, f"_c = cos(W{col_i} * {t})")
+        w.value(f"RO{col_i}", lambda sy, q=q: sy.outcome.references[q].offset, system)
+        w.value(f"RA{col_i}", lambda sy, q=q: sy.outcome.references[q].amp, system)
+        w.line(depth, f"ROW[{col_i}] = RO{col_i} - RA{col_i} * _c")
     for col_i, col in layout.computed:
         if col.kind != "error":
             continue
-        sig = system.outcome.tracked[col.index]
+        q = col.index
+        sig = system.outcome.tracked[q]
         src = layout.pos[(sig.component, sig.variable)]
-        ref_col = next(ci for ci, c in layout.computed if c.kind == "reference" and c.index == col.index)
-        w.bind(f"EA{col_i}", sig.factor)
-        w.bind(f"EB{col_i}", sig.offset)
+        ref_col = next(ci for ci, c in layout.computed if c.kind == "reference" and c.index == q)
+        w.value(f"EA{col_i}", lambda sy, q=q: sy.outcome.tracked[q].factor, system)
+        w.value(f"EB{col_i}", lambda sy, q=q: sy.outcome.tracked[q].offset, system)
         w.line(depth, f"ROW[{col_i}] = EA{col_i} * ROW[{src}] + EB{col_i} - ROW[{ref_col}]")
 
 
@@ -132,6 +131,15 @@ def computed_function(system: System) -> Optional[Callable[[float, Any], None]]:
     return lambda t, row: fn(binds, t, row)
 
 
+def key(system: System) -> Tuple:
+    """What the loop's code of ``system`` depends on beyond its schedule: its columns and references' kinds."""
+    return (tuple((c.name, c.kind, c.component, c.variable, c.index) for c in system.columns),
+            tuple(r.source is None for r in system.outcome.references),
+            tuple((s.component, s.variable) for s in system.outcome.tracked),
+            tuple((r.source.component, r.source.variable) for r in system.outcome.references if r.source is not None),
+            tuple(k.identity for k in system.links))
+
+
 def _expr(p: Point, i: int, N: Sequence[int], system_j: Dict[int, str], row_expr: str) -> str:
     """Component i's time at point p (its own grid point, else the point's row time)."""
     if i in p.owners:
@@ -143,6 +151,7 @@ class _Writer:
     def __init__(self) -> None:
         self.lines: List[str] = []
         self.binds: Dict[str, Any] = {}
+        self.values: List[Tuple[str, Callable[[System], Any]]] = []
         self._sets: Dict[Tuple, str] = {}
 
     def line(self, depth: int, text: str) -> None:
@@ -152,11 +161,19 @@ class _Writer:
         self.binds[name] = value
         return name
 
+    def value(self, name: str, get: Callable[[System], Any], system: System) -> str:
+        """A binding that is one of the system's values (a step, a link's factor): read again every run."""
+        self.binds[name] = get(system)
+        self.values.append((name, get))
+        return name
+
 
 def build(system: System, plan: Plan, calls: Sequence[Calls], layout: Layout, row: Any,
-          vr_out: Sequence[Any], vr_in: Callable[[int, str], int]) -> Tuple[Callable, Dict[str, Any]]:
-    """(loop function, its bindings) for ``system`` on these instances; ``loop(B, n, P, push, progress, every,
-    interrupted)`` runs n periods and returns None, or the time [s] at which ``push`` asked to stop."""
+          vr_out: Sequence[Any], vr_in: Callable[[int, str], int]) -> Tuple[Callable, Dict[str, Any], List[Tuple]]:
+    """(loop function, its bindings, the bindings that are the system's values) for ``system`` on these
+    instances; ``loop(B, n, P, push, progress, every, interrupted)`` runs n periods and returns None, or the
+    time [s] at which ``push`` asked to stop.  A later system of the same shape (``plan.key``, the same
+    columns) runs the same function with ``rebind``."""
     w = _Writer()
     comps = system.components
     N = [c.steps for c in comps]
@@ -168,8 +185,8 @@ def build(system: System, plan: Plan, calls: Sequence[Calls], layout: Layout, ro
         w.bind(f"S{i}", c.set)
         w.bind(f"D{i}", c.step)
         w.bind(f"N{i}", N[i])
-        w.bind(f"H{i}", system.period / N[i])
-        w.bind(f"DL{i}", comps[i].delay)
+        w.value(f"H{i}", lambda sy, i=i: sy.period / sy.components[i].steps, system)
+        w.value(f"DL{i}", lambda sy, i=i: sy.components[i].delay, system)
         if i in layout.outputs:
             off, names = layout.outputs[i]
             w.bind(f"VRO{i}", vr_out[i])
@@ -188,10 +205,20 @@ def build(system: System, plan: Plan, calls: Sequence[Calls], layout: Layout, ro
         w.line(depth, f"if (st := G{i}(C{i}, VRO{i}, NO{i}, BO{i}{extra})) > 1:")
         w.line(depth + 1, f"fail({i}, {calls[i].names[0]!r}, st, {t})")
 
-    def call_step(i: int, ta: str, tb: str, depth: int) -> None:
+    def var(expr: str, depth: int, memo: Dict[str, str]) -> str:
+        """A local variable holding ``expr`` in this block (computed once)."""
+        if expr not in memo:
+            memo[expr] = f"t{len(memo)}"
+            w.line(depth, f"{memo[expr]} = {expr}")
+        return memo[expr]
+
+    def call_step(i: int, ta: str, tb: str, depth: int, memo: Dict[str, str]) -> str:
+        """Component i's step from ``ta`` to ``tb`` (expressions); returns the variable holding ``tb``."""
+        a, b = var(ta, depth, memo), var(tb, depth, memo)
         extra = f", EV{i}, TE{i}, ER{i}, LT{i}" if calls[i].fmi3 else ""
-        w.line(depth, f"if (st := D{i}(C{i}, {ta}, {tb} - {ta}, 1{extra})) > 1:")
-        w.line(depth + 1, f"fail({i}, {calls[i].names[2]!r}, st, {ta})")
+        w.line(depth, f"if (st := D{i}(C{i}, {a}, {b} - {a}, 1{extra})) > 1:")
+        w.line(depth + 1, f"fail({i}, {calls[i].names[2]!r}, st, {a})")
+        return b
 
     def call_set(i: int, lis: Tuple[int, ...], t: str, depth: int) -> None:
         key = (i, lis)
@@ -222,8 +249,8 @@ def build(system: System, plan: Plan, calls: Sequence[Calls], layout: Layout, ro
                     if k.identity:
                         gather.append(f"BS{name}[{q}] = ROW[{col}]")
                     else:
-                        w.bind(f"LA{name}_{q}", k.factor)
-                        w.bind(f"LB{name}_{q}", k.offset)
+                        w.value(f"LA{name}_{q}", lambda sy, li=li: sy.links[li].factor, system)
+                        w.value(f"LB{name}_{q}", lambda sy, li=li: sy.links[li].offset, system)
                         gather.append(f"BS{name}[{q}] = LA{name}_{q} * ROW[{col}] + LB{name}_{q}")
                 w.binds[f"_gather{name}"] = gather
         for g in w.binds[f"_gather{name}"] or []:
@@ -259,6 +286,10 @@ def build(system: System, plan: Plan, calls: Sequence[Calls], layout: Layout, ro
         jname = {i: jvar if jvar is not None else str(int(p.frac * N[i])) for i in p.owners}
         rt = row_expr(p, jname)
         w.line(depth, f"t = {rt}")
+        memo = {rt: "t"}
+        if kp > 0 and jvar is None:            # tp: the time of the point before (set after every point)
+            prev = points[kp - 1]
+            memo.setdefault(row_expr(prev, {x: str(int(prev.frac * N[x])) for x in prev.owners}), "tp")
         for i, start, read in p.ends:
             ps = points[start]
             if jvar is not None:
@@ -266,10 +297,9 @@ def build(system: System, plan: Plan, calls: Sequence[Calls], layout: Layout, ro
             else:
                 sj = {x: str(int(ps.frac * N[x])) for x in ps.owners}
                 ta = _expr(ps, i, N, sj, row_expr(ps, sj))
-            tb = _expr(p, i, N, jname, rt)
-            call_step(i, ta, "t" if tb == rt else tb, depth)
+            tb = call_step(i, ta, _expr(p, i, N, jname, rt), depth, memo)
             if read:
-                call_get(i, "t" if tb == rt else tb, depth)
+                call_get(i, tb, depth)
         for i, lis in p.sets:
             call_set(i, lis, "t", depth)
             if i in p.rereads:
@@ -302,14 +332,17 @@ def build(system: System, plan: Plan, calls: Sequence[Calls], layout: Layout, ro
             emit_point(kp, 3, jvar="j")
         else:
             emit_point(kp, 2)
+        if stop < len(points):
+            w.line(2, "tp = t")
         kp = stop
-    # the period's end: every step that ends there
+    # the period's end: every step that ends there (t: the time of the period's last point)
+    last = points[-1]
+    memo = {row_expr(last, {x: str(int(last.frac * N[x])) for x in last.owners}): "t"}
     for i, start, read in plan.end:
         ps = points[start]
         sj = {x: str(int(ps.frac * N[x])) for x in ps.owners}
         ta = _expr(ps, i, N, sj, row_expr(ps, sj))
-        tb = f"(k * N{i} + N{i}) * H{i}"
-        call_step(i, ta, tb, 2)
+        tb = call_step(i, ta, f"(k * N{i} + N{i}) * H{i}", 2, memo)
         if read:
             call_get(i, tb, 2)
     w.line(2, "if progress is not None and k % every == 0:")
@@ -331,4 +364,10 @@ def build(system: System, plan: Plan, calls: Sequence[Calls], layout: Layout, ro
     fn = _compiled(source, f"loop of {system.name}")
     binds = {k: v for k, v in w.binds.items() if not k.startswith("_")}
     binds["_source"] = source
-    return fn, binds
+    return fn, binds, w.values
+
+
+def rebind(binds: Dict[str, Any], values: List[Tuple[str, Callable[[System], Any]]], system: System) -> None:
+    """The bindings that are values (steps, delays, links' transforms, references) set from ``system``."""
+    for name, get in values:
+        binds[name] = get(system)

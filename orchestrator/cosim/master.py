@@ -91,6 +91,7 @@ class Master:
         self.inst: Dict[str, Any] = {}
         self._active: Tuple[str, ...] = ()
         self._formatting = False
+        self._loops: Dict[Tuple, Any] = {}       # shape of a system -> its compiled loop, bindings, row (``_Run``)
         try:
             for c in system.components:
                 self.files[c.name] = open_file(c)
@@ -175,19 +176,29 @@ class _Run:
         stop = n * P
         for inst in self.inst:
             inst.used = True
-        layout = loop_mod.Layout(system)
-        row = (ctypes.c_double * max(1, layout.width))()
-        for i, col in enumerate(system.columns):
-            if col.kind == "constant":
-                row[i] = col.value
-        vr_out = [(ctypes.c_uint * len(layout.outputs[i][1]))(*(self.files[i].vr(v) for v in layout.outputs[i][1]))
-                  if i in layout.outputs else None for i in range(len(self.inst))]
         try:
             plan = plan_mod.make(system)
+            shape = (plan_mod.key(system), loop_mod.key(system), tuple(id(inst) for inst in self.inst))
+            cached = self.m._loops.get(shape)
+            if cached is None:
+                layout = loop_mod.Layout(system)
+                row = (ctypes.c_double * max(1, layout.width))()
+                vr_out = [(ctypes.c_uint * len(layout.outputs[i][1]))(*(self.files[i].vr(v)
+                                                                        for v in layout.outputs[i][1]))
+                          if i in layout.outputs else None for i in range(len(self.inst))]
+                cached = [layout, row, vr_out, None, tuple(self.inst)]    # the instances kept: their ids stay theirs
+                self.m._loops = {k: v for k, v in self.m._loops.items() if k[2] == shape[2]}    # the instances' only
+                self.m._loops[shape] = cached
+            layout, row, vr_out = cached[:3]
+            for i, col in enumerate(system.columns):
+                row[i] = col.value if col.kind == "constant" else 0.0
             self._initialise(plan, layout, row, vr_out, stop)
-            calls = [inst.calls() if hasattr(inst, "calls") else calls_of(inst) for inst in self.inst]
-            fn, binds = loop_mod.build(system, plan, calls, layout, row, vr_out,
-                                       lambda i, var: self.files[i].vr(var))
+            if cached[3] is None:
+                calls = [inst.calls() if hasattr(inst, "calls") else calls_of(inst) for inst in self.inst]
+                cached[3] = loop_mod.build(system, plan, calls, layout, row, vr_out,
+                                           lambda i, var: self.files[i].vr(var))
+            fn, binds, values = cached[3]
+            loop_mod.rebind(binds, values, system)
             # a sink object's own __call__, bound: calling the object itself goes through its type's slot
             push = sink.__call__ if isinstance(vars(type(sink)).get("__call__"), FunctionType) else sink
             every = max(1, n // 200)

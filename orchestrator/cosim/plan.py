@@ -68,8 +68,29 @@ def _feedthrough(system: System, i: int) -> bool:
     return bool(ins) and info.direct_feedthrough(outs, ins)
 
 
+def key(system: System) -> Tuple:
+    """What the schedule of ``system`` depends on: its components' rates, delays, descriptions and interfaces,
+    its links' ends, its algorithm and orders (not the values, the period or the stop time)."""
+    return (system.algorithm, system.exchange_order(), system.step_order(),
+            tuple((c.name, c.steps, c.delay, id(c.info), c.interface) for c in system.components),
+            tuple((k.src, k.src_var, k.dst, k.dst_var) for k in system.links))
+
+
+_PLANS: Dict[Tuple, "Plan"] = {}
+
+
 def make(system: System) -> Plan:
-    """The period's schedule of ``system``; UserError when the system cannot be stepped so."""
+    """The period's schedule of ``system`` (made once per ``key``); UserError when it cannot be stepped so."""
+    k = key(system)
+    plan = _PLANS.get(k)
+    if plan is None:
+        plan = _PLANS[k] = _make(system)
+        if len(_PLANS) > 256:
+            _PLANS.pop(next(iter(_PLANS)))
+    return plan
+
+
+def _make(system: System) -> Plan:
     comps = system.components
     index = {c.name: i for i, c in enumerate(comps)}
     n = len(comps)

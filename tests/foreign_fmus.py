@@ -412,3 +412,403 @@ def py_relay_controller(folder: Path) -> Path:
     return _cached(("relay",), folder, "RelayController.fmu",
                    lambda dest: _pythonfmu(SOURCES / "relay_controller.py", dest, RELAY_UNITS, 0.01,
                                            outputs_feed_through=False))
+
+
+# =========================================================================================================
+# Test FMUs for a generic master: a quantising sensor, a DC motor and its sampled PI controller.
+#
+# - ``c_quantiser``: the native C sensor "Quantiser" (FMI 2.0 or 3.0) to put between the arm and a
+#   controller: direct feedthrough, no state.
+# - ``py_dc_motor``: the pythonfmu "DcMotor" (another field: no q1/q2), fixed-step RK4.
+# - ``c_pi_controller``: the native C sampled PI "PiController" (FMI 2.0 or 3.0), a speed loop
+#   (rad/s -> V) or a position loop (rad -> rad/s) for a cascade at two rates.
+# Sources: tests/foreign/sampled_fmi2.c, sampled_fmi3.c (one strict FMI wrapper) around quantiser.h and
+# pi_core.h, and tests/foreign/dc_motor.py.  The test-side analysis below (numpy) gives the exact
+# sampled response of the motor loops, their closed-loop spectral radius and the critical sample period.
+# =========================================================================================================
+
+UNITS.update({
+    "V": {"kg": "1", "m": "2", "s": "-3", "A": "-1"},
+    "A": {"A": "1"},
+    "Ohm": {"kg": "1", "m": "2", "s": "-3", "A": "-2"},
+    "H": {"kg": "1", "m": "2", "s": "-2", "A": "-2"},
+    "V.s/rad": {"kg": "1", "m": "2", "s": "-2", "A": "-1", "rad": "-1"},
+    "V/rad": {"kg": "1", "m": "2", "s": "-3", "A": "-1", "rad": "-1"},
+    "N.m/A": {"kg": "1", "m": "2", "s": "-2", "A": "-1"},
+    "1/s2": {"s": "-2"},
+})
+
+# (name, value reference, causality, variability, unit, start (None for outputs), description)
+_Real = Tuple[str, int, str, str, str, Optional[float], str]
+QUANTISER_DEFAULTS = {"resolution_angle": 2.0 * 3.141592653589793 / 4096.0, "resolution_rate": 0.01}
+_QUANTISER_REALS: List[_Real] = [
+    *((f"in_{n}", vr, "input", "continuous", u, 0.0, f"{n} as measured, before quantisation")
+      for n, vr, u in (("q1", 1, "rad"), ("q2", 2, "rad"), ("qd1", 3, "rad/s"), ("qd2", 4, "rad/s"))),
+    *((n, vr, "output", "continuous", u, None, f"in_{n} rounded to the nearest multiple of {r} (halves away from 0)")
+      for n, vr, u, r in (("q1", 5, "rad", "resolution_angle"), ("q2", 6, "rad", "resolution_angle"),
+                          ("qd1", 7, "rad/s", "resolution_rate"), ("qd2", 8, "rad/s", "resolution_rate"))),
+    ("resolution_angle", 10, "parameter", "fixed", "rad", QUANTISER_DEFAULTS["resolution_angle"],
+     "Resolution of the angles (0: pass through)"),
+    ("resolution_rate", 11, "parameter", "fixed", "rad/s", QUANTISER_DEFAULTS["resolution_rate"],
+     "Resolution of the rates (0: pass through)"),
+]
+_QUANTISER_DEPS = {5: (1,), 6: (2,), 7: (3,), 8: (4,)}     # output vr -> the input vrs it depends on
+
+# role -> units (measured/reference, command, kp, ki) and defaults of the PI controller
+PI_ROLES: Dict[str, Dict] = {
+    "speed": {"units": ("rad/s", "V", "V.s/rad", "V/rad"),
+              "defaults": {"kp": 100.0, "ki": 200.0, "Ts": 0.01, "command_min": -1000.0, "command_max": 1000.0,
+                           "reference": 1.0}},
+    "position": {"units": ("rad", "rad/s", "1/s", "1/s2"),
+                 "defaults": {"kp": 3.0, "ki": 0.0, "Ts": 0.04, "command_min": -100.0, "command_max": 100.0,
+                              "reference": 1.0}},
+}
+_PI_DEFINES = {"kp": "PI_KP", "ki": "PI_KI", "Ts": "PI_TS", "command_min": "PI_UMIN", "command_max": "PI_UMAX",
+               "reference": "PI_REFERENCE"}
+
+
+def _pi_reals(role: str) -> List[_Real]:
+    y, u, kp, ki = PI_ROLES[role]["units"]
+    d = PI_ROLES[role]["defaults"]
+    return [("measured", 1, "input", "continuous", y, 0.0, "Measured value y"),
+            ("reference", 2, "input", "continuous", y, d["reference"], "Reference r (its start: the set point)"),
+            ("command", 3, "output", "discrete", u, None, "Command u = sat(kp (r - y) + I), held between samples"),
+            ("kp", 10, "parameter", "fixed", kp, d["kp"], "Proportional gain"),
+            ("ki", 11, "parameter", "fixed", ki, d["ki"], "Integral gain: I += ki Ts (r - y) at each sample"),
+            ("Ts", 12, "parameter", "fixed", "s", d["Ts"], "Sample period: samples at t0 + k Ts"),
+            ("command_min", 13, "parameter", "fixed", u, d["command_min"], "Lower limit of the command"),
+            ("command_max", 14, "parameter", "fixed", u, d["command_max"], "Upper limit of the command")]
+
+
+def _sampled_description(identifier: str, fmi_version: int, token: str, text: str, reals: Sequence[_Real],
+                         deps: Mapping[int, Sequence[int]], step_size: float) -> bytes:
+    """modelDescription.xml of a native Real-valued model of sampled_fmi2.c / sampled_fmi3.c."""
+    v3 = fmi_version == 3
+    root = ET.Element("fmiModelDescription", {
+        "fmiVersion": "3.0" if v3 else "2.0", "modelName": identifier, ("instantiationToken" if v3 else "guid"): token,
+        "description": text, "generationTool": "scara-cosim tests: foreign_fmus (hand-written C)",
+        "variableNamingConvention": "flat"})
+    cs = {"modelIdentifier": identifier, "canHandleVariableCommunicationStepSize": "true"}
+    if not v3:
+        cs["canBeInstantiatedOnlyOncePerProcess"] = "false"
+    ET.SubElement(root, "CoSimulation", cs)
+    root.append(_unit_definitions([r[4] for r in reals] + (["s"] if v3 else [])))   # FMI 3.0: the unit of time
+    cats = ET.SubElement(root, "LogCategories")
+    for name, what in (("logStatusError", "wrong calls and invalid parameters"),
+                       ("logStatusOK", "initialization and termination (logging on)"),
+                       ("logEvents", "the samples a doStep took (logging on)")):
+        ET.SubElement(cats, "Category", name=name, description=what)
+    ET.SubElement(root, "DefaultExperiment", startTime="0", stopTime="10", stepSize=repr(step_size))
+    mv = ET.SubElement(root, "ModelVariables")
+    if v3:
+        ET.SubElement(mv, "Float64", name="time", valueReference="0", causality="independent",
+                      variability="continuous", unit="s", description="Simulation time")
+    index = {}
+    for name, vr, causality, variability, unit, start, what in reals:
+        attrs = {"name": name, "valueReference": str(vr), "causality": causality, "variability": variability,
+                 "description": what}
+        typed = {"unit": unit} if start is None else {"unit": unit, "start": repr(start)}
+        if v3:
+            ET.SubElement(mv, "Float64", {**attrs, **typed})
+        else:
+            ET.SubElement(ET.SubElement(mv, "ScalarVariable", attrs), "Real", typed)
+        index[vr] = len(mv)
+    ms = ET.SubElement(root, "ModelStructure")
+    outputs = [r[1] for r in reals if r[2] == "output"]
+    ref = (lambda vr: str(vr)) if v3 else (lambda vr: str(index[vr]))
+    for group in ("Output", "InitialUnknown"):
+        parent = ms if v3 else ET.SubElement(ms, group + "s")
+        for vr in outputs:
+            attrs = {"dependencies": " ".join(ref(d) for d in deps.get(vr, ()))}
+            attrs.update({"valueReference": str(vr)} if v3 else {"index": ref(vr)})
+            ET.SubElement(parent, group if v3 else "Unknown", attrs)
+    return _xml(root)
+
+
+def _build_sampled(dest: Path, identifier: str, header: str, fmi_version: int, md_args: Tuple,
+                   defines: Mapping[str, str]) -> None:
+    """Compile sampled_fmi{2,3}.c around ``header`` and zip it with its model description into ``dest``."""
+    if gcc() is None:
+        pytest.skip("gcc not found: the native C test FMUs cannot be compiled")
+    if fmi_version not in (2, 3):
+        raise ValueError(f"fmi_version={fmi_version!r}: allowed 2 or 3")
+    text, reals, deps, step = md_args
+    token = "{%s}" % uuid.uuid5(uuid.NAMESPACE_URL, f"foreign-sampled/{dest.name}/{fmi_version}")
+    ext = {"win32": ".dll", "darwin": ".dylib"}.get(sys.platform, ".so")
+    headers = os.path.join(os.path.dirname(fmpy.__file__), "c-code")
+    with tempfile.TemporaryDirectory(prefix="foreign-sampled-") as tmp:
+        lib = Path(tmp) / (identifier + ext)
+        flags = {"MODEL_HEADER": f'"{header}"', "MODEL_TOKEN": f'"{token}"', **defines}
+        cmd = [gcc() or "gcc", "-O1", "-Wall", "-Wextra", "-Wno-unused-parameter", "-fPIC", "-shared",
+               f"-I{headers}", f"-I{SOURCES}", *(f"-D{k}={v}" for k, v in flags.items()), "-o", str(lib),
+               str(SOURCES / f"sampled_fmi{fmi_version}.c"), "-lm"]
+        r = subprocess.run(cmd, capture_output=True, text=True)
+        if r.returncode != 0:
+            raise RuntimeError(f"compiling {header} failed:\n{' '.join(cmd)}\n{r.stderr}")
+        with zipfile.ZipFile(dest, "w", zipfile.ZIP_DEFLATED) as z:
+            z.writestr("modelDescription.xml",
+                       _sampled_description(identifier, fmi_version, token, text, reals, deps, step))
+            z.write(lib, f"{_binary_folder(fmi_version)}/{lib.name}")
+
+
+def c_quantiser(folder: Path, fmi_version: int = 2) -> Path:
+    """The native C sensor "Quantiser" (FMI ``fmi_version`` 2 or 3 Co-Simulation) in ``folder``.
+
+    Inputs in_q1, in_q2 [rad], in_qd1, in_qd2 [rad/s] (value references 1-4); outputs q1, q2 [rad], qd1, qd2
+    [rad/s] (5-8), each the nearest multiple of its resolution, ``r * round(x / r)`` with halves rounded away
+    from zero (C99 round), the input itself when r = 0; fixed parameters resolution_angle [rad] (10, default
+    2 pi / 4096, a 12-bit encoder) and resolution_rate [rad/s] (11, default 0.01); a negative or non-finite
+    resolution is refused by exitInitializationMode with one logged line.  Direct feedthrough declared: each
+    output depends on its own input only.  No state; DefaultExperiment stepSize 0.01 s, variable steps
+    allowed.  Wire it arm -> Quantiser (q1 -> in_q1, ...) -> controller (q1 -> q1, ...).  FMI 3.0: the
+    independent variable time has value reference 0.  Strict call sequence (sampled_fmi2.c).
+    """
+    name = "Quantiser" + ("_fmi3" if fmi_version == 3 else "") + ".fmu"
+    md_args = ("Quantising sensor of a two-joint arm: rounds angles and rates to a resolution (hand-written C)",
+               _QUANTISER_REALS, _QUANTISER_DEPS, 0.01)
+    return _cached(("quantiser", fmi_version), folder, name,
+                   lambda dest: _build_sampled(dest, "Quantiser", "quantiser.h", fmi_version, md_args, {}))
+
+
+def c_pi_controller(folder: Path, role: str = "speed", fmi_version: int = 2, feedthrough: bool = True) -> Path:
+    """The native C sampled PI controller "PiController" (FMI ``fmi_version`` 2 or 3 Co-Simulation) in ``folder``.
+
+    Input measured y (value reference 1), input reference r (2, its start value the set point), output command
+    u (3, held between samples); fixed parameters kp (10), ki (11), Ts [s] (12), command_min (13), command_max
+    (14).  At each sample t_k = t0 + k Ts: e = r - y, v = kp e + I, u = min(max(v, command_min), command_max),
+    then I += ki Ts e unless v is beyond a limit and e drives it further (conditional integration); I_0 = 0.
+    A doStep over [t, t + h) takes every sample in it with the inputs set before it.  ``feedthrough``: at a
+    sample instant the output is the law of the current inputs (declared: command depends on measured and
+    reference); without: over [t_k, t_(k+1)) the command of the sample before (one sample of delay, 0 first;
+    declared: no dependencies).  DefaultExperiment stepSize = Ts.
+
+    ``role`` "speed": y, r [rad/s], u [V], kp [V.s/rad] 100, ki [V/rad] 200, Ts 0.01 s, limits +-1000 V, set
+    point 1 rad/s (the inner loop of the DC motor, ``py_dc_motor``).  "position": y, r [rad], u [rad/s],
+    kp [1/s] 3, ki [1/s2] 0, Ts 0.04 s, limits +-100 rad/s, set point 1 rad (the outer loop of a cascade:
+    its command is the speed loop's reference).  The analytic facts of the loops: ``motor_loop``.
+    """
+    if role not in PI_ROLES:
+        raise ValueError(f"role={role!r}: allowed {', '.join(PI_ROLES)}")
+    d = PI_ROLES[role]["defaults"]
+    defines = {_PI_DEFINES[k]: repr(float(v)) for k, v in d.items()}
+    defines["PI_FEEDTHROUGH"] = str(int(feedthrough))
+    text = (f"Sampled PI controller ({role} loop), saturation and conditional integration, "
+            + ("direct feedthrough" if feedthrough else "one sample of delay") + " (hand-written C)")
+    deps = {3: (1, 2)} if feedthrough else {}
+    name = f"PiController_{role}" + ("" if feedthrough else "_delayed") + ("_fmi3" if fmi_version == 3 else "")
+    return _cached(("pi", role, fmi_version, feedthrough), folder, name + ".fmu",
+                   lambda dest: _build_sampled(dest, "PiController", "pi_core.h", fmi_version,
+                                               (text, _pi_reals(role), deps, d["Ts"]), defines))
+
+
+DC_MOTOR_DEFAULTS = {"R": 1.0, "L": 0.5, "Kt": 0.01, "Ke": 0.01, "J": 0.01, "b": 0.1}
+DC_MOTOR_UNITS = {"voltage": "V", "load_torque": "N.m", "current": "A", "speed": "rad/s", "angle": "rad",
+                  "R": "Ohm", "L": "H", "Kt": "N.m/A", "Ke": "V.s/rad", "J": "kg.m2", "b": "N.m.s/rad",
+                  "current_0": "A", "speed_0": "rad/s", "angle_0": "rad", "h_max": "s"}
+
+
+def py_dc_motor(folder: Path) -> Path:
+    """The pythonfmu DC motor "DcMotor" (FMI 2.0 Co-Simulation, fixed-step classical RK4) in ``folder``.
+
+    L di/dt = voltage - R i - Ke omega,  J domega/dt = Kt i - b omega - load_torque,  dtheta/dt = omega
+    (tests/foreign/dc_motor.py).  Inputs voltage [V], load_torque [N.m]; outputs current [A], speed [rad/s],
+    angle [rad] (its states: no direct feedthrough); parameters R [Ohm] 1, L [H] 0.5, Kt [N.m/A] 0.01, Ke
+    [V.s/rad] 0.01, J [kg.m2] 0.01, b [N.m.s/rad] 0.1 (DC_MOTOR_DEFAULTS), current_0 [A], speed_0 [rad/s],
+    angle_0 [rad] (0), h_max [s] 1e-3 (each doStep of length H: ceil(H / h_max) RK4 substeps).
+    DefaultExperiment stepSize 0.01 s.  Open-loop poles -2.0025, -9.9975 and 0 1/s (the angle); the
+    steady state of a constant voltage V and load T: ``dc_motor_steady_state``.
+    """
+    return _cached(("dcmotor",), folder, "DcMotor.fmu",
+                   lambda dest: _pythonfmu(SOURCES / "dc_motor.py", dest, DC_MOTOR_UNITS, 0.01,
+                                           outputs_feed_through=False))
+
+
+# --- test-side analysis of the DC motor loops (numpy/scipy; not in any FMU) -------------------------------
+
+def dc_motor_matrices(R: float = 1.0, L: float = 0.5, Kt: float = 0.01, Ke: float = 0.01, J: float = 0.01,
+                      b: float = 0.1):
+    """(A, B) of dx/dt = A x + B u, x = (current [A], speed [rad/s], angle [rad]), u = (voltage [V],
+    load_torque [N.m])."""
+    import numpy as np
+    A = np.array([[-R / L, -Ke / L, 0.0], [Kt / J, -b / J, 0.0], [0.0, 1.0, 0.0]])
+    B = np.array([[1.0 / L, 0.0], [0.0, -1.0 / J], [0.0, 0.0]])
+    return A, B
+
+
+def zoh(A, B, T: float):
+    """The exact discretisation over T [s] of dx/dt = A x + B u with u held: (Phi, Gamma) = (e^(A T),
+    int_0^T e^(A s) ds B), the blocks of the exponential of the augmented matrix [[A, B], [0, 0]] T.
+
+    The exponential by scaling and squaring of its Taylor series in plain numpy (small matrices: scipy's
+    expm calls multithreaded LAPACK, thousands of times slower on a loaded machine); agrees with
+    scipy.linalg.expm to 1e-13 (tests/foreign/test_new_foreign_fmus.py)."""
+    import numpy as np
+    n, m = B.shape
+    M = np.zeros((n + m, n + m))
+    M[:n, :n], M[:n, n:] = A, B
+    M = M * T
+    squarings = max(0, int(np.ceil(np.log2(max(np.abs(M).sum(axis=1).max(), 1e-300) / 0.25))))
+    X = M / 2.0 ** squarings
+    E, term = np.eye(n + m), np.eye(n + m)
+    for k in range(1, 18):          # ||X|| <= 1/4: the remainder is below 0.25^18 / 18! ~ 1e-27
+        term = term @ X / k
+        E = E + term
+    for _ in range(squarings):
+        E = E @ E
+    return E[:n, :n], E[:n, n:]
+
+
+def dc_motor_steady_state(speed: float, load_torque: float = 0.0, R: float = 1.0, L: float = 0.5,
+                          Kt: float = 0.01, Ke: float = 0.01, J: float = 0.01, b: float = 0.1) -> Dict[str, float]:
+    """The equilibrium at ``speed`` [rad/s] under ``load_torque`` [N.m]: current = (b speed + load) / Kt [A],
+    voltage = R current + Ke speed [V] (the PI's steady command).  Defaults, 1 rad/s, no load: 10 A, 10.01 V."""
+    current = (b * speed + load_torque) / Kt
+    return {"current": current, "voltage": R * current + Ke * speed}
+
+
+_PI_KEYS = ("kp", "ki", "command_min", "command_max")
+
+
+def _pi(gains: Optional[Mapping[str, float]], role: str) -> Tuple[float, float, float, float]:
+    d = {**PI_ROLES[role]["defaults"], **(gains or {})}
+    unknown = sorted(set(gains or {}) - set(_PI_KEYS))
+    if unknown:
+        raise ValueError(f"PI gains {unknown}: allowed {', '.join(_PI_KEYS)}")
+    return float(d["kp"]), float(d["ki"]), float(d["command_min"]), float(d["command_max"])
+
+
+def _pi_sample(e: float, integ: float, ki_ts: float, kp: float, lo: float, hi: float) -> Tuple[float, float]:
+    """(u, I_next) of one sample of the PI law of pi_core.h, written again."""
+    v = kp * e + integ
+    u = min(max(v, lo), hi)
+    frozen = (v > hi and e > 0.0) or (v < lo and e < 0.0)
+    return u, integ if frozen else integ + ki_ts * e
+
+
+def motor_loop(T: float, steps: int, inner: Optional[Mapping[str, float]] = None,
+               outer: Optional[Mapping[str, float]] = None, ratio: int = 4, reference: float = 1.0,
+               load_torque: float = 0.0, delay: int = 0, motor: Optional[Mapping[str, float]] = None,
+               state0: Sequence[float] = (0.0, 0.0, 0.0), command0: float = 0.0) -> Dict[str, Sequence[float]]:
+    """The exact sampled response of the DC motor under the sampled PI, at t_k = k T [s], k = 0..steps-1.
+
+    The motor's zero-order-hold discretisation ``zoh`` is exact for a held voltage, so these are the values a
+    co-simulation reaches up to the plant's RK4 error (relative 1e-10 at h_max = 1e-3 s, T = 0.01 s).
+    ``inner``: the speed PI's kp, ki, command_min, command_max (defaults PI_ROLES["speed"]), sample period T.
+    Without ``outer``, ``reference`` is its speed reference [rad/s]; with ``outer`` (the position PI's gains,
+    defaults PI_ROLES["position"]; sample period ratio T) it is the angle reference [rad] and the outer
+    command, held over ratio T, is the speed reference (its build with feedthrough, read after it was given
+    the angle at its sample instants).
+
+    ``delay`` 0: the command of the sample at t_k acts over [t_k, t_(k+1)); 1: the command of the sample
+    before (``command0`` over [t_0, t_1)).  Which one a master makes (checked in
+    tests/foreign/test_new_foreign_fmus.py with hand-written loops of the FMUs), at each t_k:
+      - feedthrough build; y(t_k) given to the PI, its command read, both stepped: delay 0 (the master honours
+        the declared feedthrough);
+      - feedthrough build; its command read before y(t_k) is given (plain Jacobi): delay 1 with kp replaced
+        by kp + ki T and command0 = kp (r - y_start), y_start the start value of measured (0);
+      - feedthrough build; y(t_k) given, the PI stepped to t_(k+1) and its command read there, then the motor
+        stepped (Gauss-Seidel, controller first): delay 0 with kp replaced by kp + ki T;
+      - delayed build; y(t_k) given before the PI's step (Jacobi or resolved): delay 1, command0 = 0;
+      - delayed build, Gauss-Seidel controller first: delay 0.
+    A master that steps the motor first and gives the PI y(t_(k+1)) before stepping it from t_k lets the PI
+    sample the future: none of these.
+
+    Returns arrays t, current, speed, angle (the state at t_k), command (the voltage over [t_k, t_(k+1))) and,
+    with ``outer``, speed_reference.
+    """
+    import numpy as np
+    A, B = dc_motor_matrices(**(motor or {}))
+    Phi, Gam = zoh(A, B, T)
+    kp, ki, lo, hi = _pi(inner, "speed")
+    x = np.array(state0, dtype=float)
+    integ = integ_o = 0.0
+    u_prev, w_prev, w = float(command0), 0.0, 0.0
+    rows = []
+    for k in range(steps):
+        if outer is not None:
+            if k % ratio == 0:
+                kpo, kio, loo, hio = _pi(outer, "position")
+                w_new, integ_o = _pi_sample(reference - x[2], integ_o, kio * ratio * T, kpo, loo, hio)
+                w, w_prev = (w_prev, w_new) if delay else (w_new, w_new)
+            r = w
+        else:
+            r = reference
+        u, integ = _pi_sample(r - x[1], integ, ki * T, kp, lo, hi)
+        applied, u_prev = (u_prev, u) if delay else (u, u)
+        rows.append((k * T, x[0], x[1], x[2], applied, r))
+        x = Phi @ x + Gam @ np.array([applied, load_torque])
+    a = np.array(rows)
+    out = {"t": a[:, 0], "current": a[:, 1], "speed": a[:, 2], "angle": a[:, 3], "command": a[:, 4]}
+    if outer is not None:
+        out["speed_reference"] = a[:, 5]
+    return out
+
+
+def loop_matrix(T: float, inner: Optional[Mapping[str, float]] = None, outer: Optional[Mapping[str, float]] = None,
+                ratio: int = 4, delay: int = 0, motor: Optional[Mapping[str, float]] = None):
+    """The closed-loop transition matrix of the unsaturated loop of ``motor_loop`` over one period (T without
+    ``outer``, ratio T with it), on the states that can move: (current, speed, I, [u_prev]) for the speed loop
+    (the angle does not feed back), plus the angle and the outer I (when ki > 0) and its delay state for the
+    cascade.  Delay 0, speed loop: [[Phi - kp Gam_v C, Gam_v], [-ki T C, 1]] with C = (0, 1) on (i, omega)."""
+    import numpy as np
+    A, B = dc_motor_matrices(**(motor or {}))
+    Phi, Gam = zoh(A, B, T)
+    kp, ki, _, _ = _pi(inner, "speed")
+    g, C = Gam[:, 0], np.array([0.0, 1.0, 0.0])
+    if outer is None:
+        if delay == 0:   # z = (i, omega, theta, I): u = kp (0 - omega) + I
+            M = np.block([[Phi - kp * np.outer(g, C), g[:, None]], [-ki * T * C[None, :], np.ones((1, 1))]])
+            keep = [0, 1, 3]
+        else:            # z = (i, omega, theta, I, u_prev)
+            M = np.zeros((5, 5))
+            M[:3, :3], M[:3, 4] = Phi, g
+            M[3, :3], M[3, 3] = -ki * T * C, 1.0
+            M[4, :3], M[4, 3] = -kp * C, 1.0
+            keep = [0, 1, 3, 4]
+        return M[np.ix_(keep, keep)]
+    # the cascade: probe the linear map of one outer period with unit states (reference and load 0)
+    kpo, kio, _, _ = _pi(outer, "position")
+    n = 7        # (i, omega, theta, I, u_prev, I_outer, w_prev)
+    M = np.zeros((n, n))
+    for j in range(n):
+        z = np.eye(n)[j]
+        x, integ, u_prev, integ_o, w_prev = z[:3].copy(), z[3], z[4], z[5], z[6]
+        w_new = kpo * (0.0 - x[2]) + integ_o
+        integ_o += kio * ratio * T * (0.0 - x[2])
+        w, w_prev = (w_prev, w_new) if delay else (w_new, w_new)
+        for _ in range(ratio):
+            e = w - x[1]
+            u = kp * e + integ
+            integ += ki * T * e
+            applied, u_prev = (u_prev, u) if delay else (u, u)
+            x = Phi @ x + g * applied
+        M[:, j] = [*x, integ, u_prev, integ_o, w_prev]
+    keep = [0, 1, 2, 3] + ([5] if kio != 0.0 else []) + ([4, 6] if delay else [])
+    return M[np.ix_(keep, keep)]
+
+
+def spectral_radius(M) -> float:
+    """max |eigenvalue| of M: < 1 the sampled loop is asymptotically stable, > 1 it diverges."""
+    import numpy as np
+    return float(max(abs(np.linalg.eigvals(M))))
+
+
+def critical_sample_period(radius, lo: float = 1e-4, hi: float = 2.0, scan: int = 120, tol: float = 1e-10) -> float:
+    """The smallest T [s] in [lo, hi] with radius(T) = 1: a geometric scan up from ``lo`` to the first T with
+    radius >= 1, then bisection to ``tol``.  ``radius``: T -> spectral radius, e.g. ``lambda T:
+    spectral_radius(loop_matrix(T))``.  Defaults (speed loop kp 100 V.s/rad, ki 200 V/rad): 0.16960 s with
+    delay 0, 0.037682 s with delay 1 (tests/foreign/test_new_foreign_fmus.py checks both against the roots
+    of the closed-loop characteristic polynomial).  The cascade (``outer={}``, ratio 4): 0.16903 s with delay
+    0, 0.047695 s with delay 1; with T = 0.01 s fixed it loses stability at ratio 76 (delay 0), 35 (delay 1)."""
+    import numpy as np
+    grid = np.geomspace(lo, hi, scan)
+    if radius(grid[0]) >= 1.0:
+        raise ValueError(f"radius({lo}) >= 1: the loop is unstable at the smallest period scanned")
+    above = next((i for i, T in enumerate(grid) if radius(T) >= 1.0), None)
+    if above is None:
+        raise ValueError(f"no period in [{lo}, {hi}] s makes the loop unstable")
+    a, b = grid[above - 1], grid[above]
+    while b - a > tol:
+        m = 0.5 * (a + b)
+        a, b = (m, b) if radius(m) < 1.0 else (a, m)
+    return float(0.5 * (a + b))

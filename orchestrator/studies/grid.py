@@ -49,11 +49,19 @@ def parse_grid(text: str, log_names: Iterable[str] = (), base: Optional[scenario
                         f"e.g. controller.Ts=0.005:0.2:40")
     lhs, rhs = text.split("=", 1)
     section, key = (x.strip() for x in lhs.split(".", 1))
-    if section not in ("plant", "controller", "disturbance"):
-        raise UserError(f"--grid {text!r}: only plant, controller and disturbance parameters can be swept, "
-                        f"not [{section}]")
+    extra = tuple(base.components) if base is not None else ()
+    if section not in ("plant", "controller", "disturbance") + extra:
+        raise UserError(f"--grid {text!r}: only the parameters of plant, controller, disturbance"
+                        f"{''.join(', ' + n for n in extra)} can be swept, not [{section}]")
     if base is not None and section in base.foreign:
         return _foreign_axis(text, section, key, rhs, log_names, base)
+    if section in extra:           # our model in [components.NAME]: the table of its model
+        from scara_cosim.system import ours
+        model = base.fmus[section].model_name if base is not None else ""
+        section = next(r for r, m in ours.ROLE_MODEL.items() if m == model)
+        axis = parse_grid(f"{section}.{key}={rhs}", [f"{section}.{key}" for n in log_names
+                                                     if n == f"{lhs.split('.', 1)[0]}.{key}"])
+        return Axis(lhs.split(".", 1)[0].strip(), key, axis.values, axis.log)
     allowed = [v.name for v in sections.FMU_TABLES[section].TABLE if v.causality == "parameter"]
     if key not in allowed:
         raise UserError(f"--grid {text!r}: unknown key {section}.{key}"
@@ -138,9 +146,13 @@ def make_cells(axes: Sequence[Axis]) -> List[Dict[str, Any]]:
 def cell_data(base: Dict[str, Dict[str, Any]], values: Dict[str, float]) -> Dict[str, Dict[str, Any]]:
     """The scenario sections of one cell: the base with the cell's values; stop_time rounded up to whole samples."""
     data = copy.deepcopy(base)
+    extra = data.get("components", {})
     for name, v in values.items():
         section, key = name.split(".", 1)
-        data.setdefault(section, {})[key] = v
+        if section in extra:            # a component of [components.NAME]
+            extra[section][key] = _typed(extra[section], key, v) if "fmu" in extra[section] else v
+        else:
+            data.setdefault(section, {})[key] = v
     ctrl = data["controller"]
     if "fmu" in ctrl:                      # a foreign controller: Ts is its sample_period
         param = ctrl.get("sample_period_parameter")

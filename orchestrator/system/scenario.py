@@ -111,6 +111,8 @@ class Scenario:
         if self.disturbance is not None:
             out["disturbance"] = dict(self.disturbance)
         for role, info in {**self.fmus, **self.foreign}.items():
+            if role not in out:
+                continue               # a component of [components.NAME]: below
             out[role] = {"fmu": str(info.path), "fmu_sha256": info.sha256, **out[role]}
             if role in self.foreign and role == "controller" and self.Ts_source != "controller.sample_period":
                 del out[role]["sample_period"]     # from its parameter or DefaultExperiment again
@@ -225,6 +227,13 @@ def resolve(data: Dict[str, Any], source: Optional[str] = None) -> Scenario:
     if sc.disturbance is not None:
         _check_disturbance(sc)
     sc.wiring = wiring.wire(infos, sc.connections or {}, angles=not (sc.outcome or {}).get("tracked"))
+    if sc.connections:             # inputs left open keep their start values: said once
+        driven = {(k.dst, k.dst_var) for k in sc.wiring.links}
+        for name, info in infos.items():
+            for var in info.names("input"):
+                if (name, var) not in driven and not (name == "plant" and var.startswith("tau_dist")):
+                    sc.notes.append(f"{name}.{var} is connected to nothing: it keeps its start value "
+                                    f"{info.variables[var].start!r}")
     if "controller" in sc.foreign and not sc.wiring.feedthrough:
         sc.notes.append(f"the controller FMU {sc.foreign['controller'].path.name} declares no direct "
                         f"feedthrough: the torque of y(t_k) acts from t_(k+1) (one sample of delay)")

@@ -134,7 +134,7 @@ def wire(fmus: Dict[str, FmuInfo], table: Dict[str, str], angles: bool = True) -
                                                              f"connection {d_role}.{d_name} = {s_role}.{s_name}")
         links.append(Link(s_role, s_name, d_role, d_name, a, b))
     for name in ctrl.names("input"):
-        if ("controller", name) not in chosen:
+        if ("controller", name) not in chosen and not table:     # with [connections]: it keeps its start value
             raise UserError(f"the controller input {name} is not connected: no plant output of that name; "
                             f"connect it in [connections], e.g. \"controller.{name}\" = \"plant.q1\" (the plant "
                             f"FMU {plant.path.name} outputs {', '.join(plant.names('output')) or 'nothing'})")

@@ -45,9 +45,9 @@ from scara_cosim.cosim import loop as loop_mod
 from scara_cosim.cosim.classify import Q_BOUND, S_BOUND
 from scara_cosim.cosim.master import RunInfo, open_file
 from scara_cosim.errors import UserError
-from scara_cosim.fmi_runtime import spec
 from scara_cosim.interop import ssp
 from scara_cosim.interop.libcosim_observer import Samples as _Samples, last_error as _last_error
+from scara_cosim.interop.libcosim_package import check_package as check_package
 from scara_cosim.system import ours
 from scara_cosim.system.model import System
 
@@ -133,48 +133,6 @@ class Execution:
 
 def _variables(execution: Any, index: int) -> Dict[str, int]:
     return {v.name.decode(): int(v.reference) for v in execution.slave_variables(index)}
-
-
-def check_package(path: Path) -> None:
-    """UserError unless the parameter values in the SSP package at ``path`` are ones our FMUs accept (the
-    components named plant, controller and disturbance that are ours).
-
-    libcosim 0.11.2 runs fmi2ExitInitializationMode on a worker thread without catching the error: an FMU
-    that refuses its parameters there (fmi2Fatal) makes libcosim call std::terminate, which aborts the whole
-    process.  Checking the values first (the FMUs' own checks, from their variable tables) keeps that from
-    happening for a package whose .ssd was edited by hand."""
-    import zipfile
-
-    try:
-        with zipfile.ZipFile(path) as zf:
-            text = zf.read(ssp.SSD_NAME)
-    except (zipfile.BadZipFile, KeyError, OSError) as exc:
-        raise UserError(f"SSP package {path} is not an SSP archive with a {ssp.SSD_NAME} ({exc})") from None
-    try:
-        params = ssp.read_parameters(text)
-    except Exception as exc:  # lxml.etree.XMLSyntaxError
-        raise UserError(f"SSP package {path}: {ssp.SSD_NAME} is not valid XML ({exc})") from None
-    for comp, model in ours.ROLE_MODEL.items():
-        if comp not in params:
-            continue
-        table = ours.table(model)
-        values = spec.defaults(table.TABLE)
-        for name, (kind, text_value) in params.get(comp, {}).items():
-            row = table.ROWS.get(name)
-            if row is None or row.causality != spec.PARAMETER:
-                continue             # not one of ours (another tool's component of that name)
-            try:
-                value = (float(text_value) if kind == "Real" else int(text_value) if kind == "Integer"
-                         else {"true": True, "1": True, "false": False, "0": False}[text_value.strip()])
-            except (ValueError, KeyError):
-                raise UserError(f"SSP package {path}: {comp}.{name} = {text_value!r} is not a {kind} value") from None
-            msg = spec.problem(comp, row, value)
-            if msg:
-                raise UserError(f"SSP package {path}: {msg}")
-            values[name] = value
-        errors, _ = table.validate(values)
-        if errors:
-            raise UserError(f"SSP package {path}: {errors[0]}")
 
 
 def open_ssp(path: Path, names: Optional[List[str]] = None) -> Execution:

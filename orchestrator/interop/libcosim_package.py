@@ -1,0 +1,83 @@
+"""An SSP package's parameter values checked with our FMUs' own rules before libcosim loads it (used by
+libcosim_engine.open_ssp).
+
+libcosim 0.11.2 runs fmi2ExitInitializationMode on a worker thread without catching the error: an FMU
+that refuses its parameters there (fmi2Fatal) makes libcosim call std::terminate, which aborts the whole
+process.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any, Dict
+
+from scara_cosim.errors import UserError
+from scara_cosim.fmi_runtime import spec
+from scara_cosim.interop import ssp
+from scara_cosim.system import ours
+
+
+def check_package(path: Path) -> None:
+    """UserError unless the parameter values in the SSP package at ``path`` are ones our FMUs accept (the
+    components named plant, controller and disturbance whose FMU is our model: ``_ours_in``).
+
+    Checking the values first (the FMUs' own checks, from their variable tables) keeps libcosim from
+    aborting the process for a package whose .ssd was edited by hand; a parameter our model does not have
+    is refused too (libcosim would only log a warning and run without it)."""
+    import zipfile
+
+    try:
+        with zipfile.ZipFile(path) as zf:
+            text = zf.read(ssp.SSD_NAME)
+            try:
+                params = ssp.read_parameters(text)
+            except Exception as exc:  # lxml.etree.XMLSyntaxError
+                raise UserError(f"SSP package {path}: {ssp.SSD_NAME} is not valid XML ({exc})") from None
+            mine = _ours_in(zf, text)
+    except (zipfile.BadZipFile, KeyError, OSError) as exc:
+        raise UserError(f"SSP package {path} is not an SSP archive with a {ssp.SSD_NAME} ({exc})") from None
+    for comp, model in ours.ROLE_MODEL.items():
+        if comp not in params or mine.get(comp) != model:
+            continue                 # absent, or another tool's component of that name: its own checks
+        table = ours.table(model)
+        values = spec.defaults(table.TABLE)
+        for name, (kind, text_value) in params.get(comp, {}).items():
+            row = table.ROWS.get(name)
+            if row is None or row.causality != spec.PARAMETER:
+                raise UserError(f"SSP package {path}: {comp} has no parameter {name!r}")
+            try:
+                value = (float(text_value) if kind == "Real" else int(text_value) if kind == "Integer"
+                         else {"true": True, "1": True, "false": False, "0": False}[text_value.strip()])
+            except (ValueError, KeyError):
+                raise UserError(f"SSP package {path}: {comp}.{name} = {text_value!r} is not a {kind} value") from None
+            msg = spec.problem(comp, row, value)
+            if msg:
+                raise UserError(f"SSP package {path}: {msg}")
+            values[name] = value
+        errors, _ = table.validate(values)
+        if errors:
+            raise UserError(f"SSP package {path}: {errors[0]}")
+
+
+def _ours_in(zf: Any, ssd: bytes) -> Dict[str, str]:
+    """Component name -> our model name, for the components of the package (open zip ``zf``, its .ssd text)
+    whose FMU's model description names one of our models with this project as its author (as
+    ``ours.recognise`` asks of a model description)."""
+    import io
+    import xml.etree.ElementTree as ET
+    import zipfile
+
+    from lxml import etree
+
+    out = {}
+    for comp in etree.fromstring(ssd).iterfind(".//ssd:Component", namespaces=ssp.NS):
+        source = str(comp.get("source") or "")
+        source = source[2:] if source.startswith("./") else source
+        try:
+            with zipfile.ZipFile(io.BytesIO(zf.read(source))) as fmu:
+                md = ET.fromstring(fmu.read("modelDescription.xml"))
+        except (KeyError, zipfile.BadZipFile, ET.ParseError):
+            continue                 # not an FMU we can read here: libcosim says what it makes of it
+        model = md.get("modelName")
+        if model in ours.MODELS and ours.AUTHOR in (md.get("author"), md.get("generationTool")):
+            out[str(comp.get("name"))] = str(model)
+    return out

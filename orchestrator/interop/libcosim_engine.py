@@ -169,11 +169,13 @@ def wire_by_hand(system: System) -> Execution:
     from libcosimpy.CosimSlave import CosimLocalSlave
 
     t = ssp.timing(system)
-    uneven = [c.name for c in system.components if t.every(c) != 1]
+    uneven = [c for c in system.components if t.every(c) != 1]
     if uneven:
-        raise UserError(f"{', '.join(uneven)} step less often than the fastest component: the hand-wired libcosim "
-                        f"system steps every FMU with one step (libcosimc 0.11 sets no per-FMU step size); use the "
-                        f"SSP wiring, or experiment.plant_substeps = 1")
+        steps = " and ".join(f"{c.name} takes {c.steps} step{'s' if c.steps != 1 else ''} per period"
+                             for c in uneven)
+        raise UserError(f"{steps} and the fastest component {t.substeps}: the hand-wired libcosim system steps every "
+                        f"FMU with one step (libcosimc 0.11 sets no per-FMU step size); use the SSP wiring, or "
+                        f"experiment.plant_substeps = 1")
     transformed = [k for k in system.links if not k.identity]
     if transformed:
         k = transformed[0]

@@ -168,14 +168,17 @@ def fixed_substeps(system: System) -> int:
 
 def fixed_step_system(system: System) -> System:
     """``system`` as a fixed-step system runs it: its fastest components stepped ``fixed_substeps`` times per
-    period (the plant's substeps M; ``system`` itself when that is its own)."""
+    period (the plant's substeps M; ``system`` itself when that is its own).  The delayed component keeps its
+    steps (our controller: one per period, its result shown from t_k + d Ts), also when it was among the
+    fastest (plant_substeps = 1): the system is the scenario with experiment.plant_substeps = M."""
     import dataclasses
 
     M = fixed_substeps(system)
     m = max(c.steps for c in system.components)
     if M == m:
         return system
-    comps = tuple(dataclasses.replace(c, steps=M) if c.steps == m else c for c in system.components)
+    comps = tuple(dataclasses.replace(c, steps=M) if c.steps == m and not 0.0 < c.delay < 1.0 else c
+                  for c in system.components)
     source = system.source
     if source is not None and hasattr(source, "experiment"):
         source = dataclasses.replace(source, experiment={**source.experiment, "plant_substeps": M})

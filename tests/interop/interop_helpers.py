@@ -1,16 +1,19 @@
 """Helpers of the interop tests (imported by the test modules; the fixtures are in conftest.py)."""
 from __future__ import annotations
 
+import dataclasses
 import shutil
 import subprocess
 from pathlib import Path
-from typing import Iterable, List, Optional, Sequence, Tuple
+from typing import Any, Iterable, List, Optional, Sequence, Tuple
 
 import numpy as np
 
-from scara_cosim.cosim.master import COLUMNS, Master
-from scara_cosim.fmutools.fmu_files import default_paths
+from scara_cosim import engines
+from scara_cosim.cosim.master import Master
 from scara_cosim.system import scenario
+from scara_cosim.system.arm import COLUMNS
+from scara_cosim.system.model import System
 
 ROOT = Path(__file__).resolve().parent.parent.parent
 HERE = Path(__file__).resolve().parent
@@ -22,25 +25,33 @@ def load(sets: Iterable[str] = (), stop_time: float = 3.0, name: Optional[str] =
     return scenario.load(name, [f"experiment.stop_time={stop_time!r}"] + list(sets))
 
 
-def collect(master, sc) -> Tuple[object, np.ndarray]:
-    """(RunInfo, rows) of one run; each row is (t, PLANT_OUT..., CTRL_OUT...) as the sink got it."""
+def system(sc: Any, fmu_dir: Optional[Path] = None, engine: str = "fmpy") -> System:
+    """The system of the scenario (or system) ``sc`` as ``engine`` runs it, every FMU filled in: our models'
+    from ``fmu_dir`` (None: the system as it is, our models' FMUs left to the engine)."""
+    if fmu_dir is None:
+        return engines.system_of(sc)
+    with engines.Session(engine, fmu_dir) as session:
+        return session.prepare(sc)
+
+
+def collect(master, system: System) -> Tuple[object, np.ndarray]:
+    """(RunInfo, rows) of one run of ``system`` by ``master``; each row is (t, the system's columns...) as the
+    sink got it (for our arm: t, PLANT_OUT..., CTRL_OUT..., DIST_OUT...: COLUMNS)."""
     out: List[Tuple[float, ...]] = []
 
-    def sink(t, y, u):
-        out.append((t, *y, *u))
+    def sink(t, row):
+        out.append((t, *row))
         return True
 
-    info = master.run(sc, sink)
+    info = master.run(system, sink)
     return info, np.array(out)
 
 
 def ours(fmu_dir: Path, sc, algorithm: str) -> np.ndarray:
-    """Rows of our fmpy master (``algorithm`` = "gauss-seidel" | "jacobi") on ``sc``."""
-    sc = scenario.resolve({**sc.as_dict(), "master": {"algorithm": algorithm}})
-    paths = default_paths(fmu_dir)
-    dist = paths["TorqueDisturbance"] if sc.disturbance is not None else None
-    with Master(paths["ScaraPlant"], paths["DsmcController"], echo=lambda line: None, disturbance_fmu=dist) as m:
-        info, rows = collect(m, sc)
+    """Rows of our master (``algorithm`` = "gauss-seidel" | "jacobi") on the scenario or system ``sc``."""
+    s = dataclasses.replace(system(sc, fmu_dir), algorithm=algorithm)
+    with Master(s, echo=lambda line: None) as m:
+        info, rows = collect(m, s)
     assert info.completed, info.message
     return rows
 
@@ -49,9 +60,9 @@ def libcosim(fmu_dir: Path, sc, wiring: str = "ssp") -> np.ndarray:
     """Rows of libcosim on ``sc`` (through the exported SSP package, or wired by hand)."""
     from scara_cosim.interop.libcosim_engine import LibcosimMaster
 
-    paths = default_paths(fmu_dir)
-    with LibcosimMaster(paths["ScaraPlant"], paths["DsmcController"], wiring=wiring) as m:
-        info, rows = collect(m, sc)
+    s = system(sc, fmu_dir, "libcosim")
+    with LibcosimMaster(s, wiring=wiring, echo=lambda line: None) as m:
+        info, rows = collect(m, s)
     assert info.completed, info.message
     return rows
 

@@ -10,8 +10,7 @@ import zipfile
 import numpy as np
 import pytest
 
-from interop_helpers import col, libcosim, load, max_diff, ours
-from scara_cosim.fmutools.fmu_files import default_paths
+from interop_helpers import col, libcosim, load, max_diff, ours, system
 from scara_cosim.interop import ssp
 
 TOL = 1e-9
@@ -41,7 +40,8 @@ def test_libcosim_runs_the_three_fmu_system_as_ours(fmu_dir, case):
 
 def test_the_ssp_of_a_disturbed_scenario_holds_three_components_and_their_connections(fmu_dir, tmp_path):
     sc = load(DISTURBED["noise"])
-    out = ssp.export(sc, tmp_path / "sys.ssp", default_paths(fmu_dir))
+    s = system(sc, fmu_dir)
+    out = ssp.export(s, tmp_path / "sys.ssp")
     with zipfile.ZipFile(out) as zf:
         names = set(zf.namelist())
         text = zf.read(ssp.SSD_NAME)
@@ -49,10 +49,12 @@ def test_the_ssp_of_a_disturbed_scenario_holds_three_components_and_their_connec
     assert ssp.schema_problems(text) == []
     params = ssp.read_parameters(text)
     assert params["disturbance"]["kind"] == ("Integer", "3") and params["disturbance"]["seed"] == ("Integer", "4")
-    for a, ca, b, cb in ssp.DISTURBANCE_CONNECTIONS:
+    to_plant = [("disturbance", "d1", "plant", "tau_dist1"), ("disturbance", "d2", "plant", "tau_dist2")]
+    assert [c for c in ssp.connections(s) if c[0] == "disturbance"] == to_plant
+    for a, ca, b, cb in to_plant:
         assert f'startElement="{a}" startConnector="{ca}" endElement="{b}" endConnector="{cb}"'.encode() in text
     # without the section: two components, as before
-    plain = ssp.export(load(), tmp_path / "plain.ssp", default_paths(fmu_dir))
+    plain = ssp.export(system(load(), fmu_dir), tmp_path / "plain.ssp")
     with zipfile.ZipFile(plain) as zf:
         assert "resources/TorqueDisturbance.fmu" not in zf.namelist()
         assert b'name="disturbance"' not in zf.read(ssp.SSD_NAME)

@@ -23,13 +23,13 @@ import pytest
 from fmpy.validation import validate_fmu
 from fmu_lifetime import Watch, abandon, keep_alive
 
-from interop_helpers import collect, extract, gcc
-from scara_cosim import cli
+from interop_helpers import collect, extract, gcc, system
+from scara_cosim import cli, engines
 from scara_cosim.cosim import setups
-from scara_cosim.cosim.master import COLUMNS, Master
+from scara_cosim.cosim.master import Master
 from scara_cosim.fmutools import build, build_fmi3, native_host
-from scara_cosim.fmutools.fmu_files import default_paths
 from scara_cosim.system import scenario
+from scara_cosim.system.arm import COLUMNS
 
 TOL = 1e-12
 HERE = Path(__file__).resolve().parent
@@ -51,14 +51,15 @@ def fmi3_dir(tmp_path_factory) -> Path:
 def _rows(fmu_dir: Path, sc):
     """(RunInfo, rows) of our master; a run stops once |q1| or |q2| exceeds 100 rad (diverged)."""
     out = []
+    q1, q2 = COLUMNS.index("q1") - 1, COLUMNS.index("q2") - 1         # the row holds the columns after time
 
-    def sink(t, y, u):
-        out.append((t, *y, *u))
-        return abs(y[0]) < 100.0 and abs(y[1]) < 100.0
+    def sink(t, row):
+        out.append((t, *row))
+        return abs(row[q1]) < 100.0 and abs(row[q2]) < 100.0
 
-    p = default_paths(fmu_dir)
-    with Master(p["ScaraPlant"], p["DsmcController"], echo=lambda line: None) as m:
-        info = m.run(sc, sink)
+    s = system(sc, fmu_dir)
+    with Master(s, echo=lambda line: None) as m:
+        info = m.run(s, sink)
     return info, np.array(out)
 
 
@@ -154,8 +155,11 @@ def test_fmi2_and_fmi3_fmus_in_one_master(fmi3_dir, fmu_dir):
     """An FMI 3.0 plant with the FMI 2.0 controller in one process and one master."""
     sc = scenario.load("thesis-fig13", ["experiment.stop_time=2.0"])
     _, ref = _rows(fmu_dir, sc)
-    with Master(fmi3_dir / "ScaraPlant.fmu", fmu_dir / "DsmcController.fmu", echo=lambda line: None) as m:
-        info, rows = collect(m, sc)
+    mixed = engines.system_of(sc).with_fmus({"ScaraPlant": fmi3_dir / "ScaraPlant.fmu",
+                                             "DsmcController": fmu_dir / "DsmcController.fmu"})
+    assert [c.fmu for c in mixed.components] == [fmi3_dir / "ScaraPlant.fmu", fmu_dir / "DsmcController.fmu"]
+    with Master(mixed, echo=lambda line: None) as m:
+        info, rows = collect(m, mixed)
     assert info.completed and float(np.abs(rows - ref).max()) <= TOL
 
 

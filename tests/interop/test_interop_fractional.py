@@ -27,11 +27,10 @@ from fmpy.ssp.simulation import simulate_ssp
 from lxml import etree
 
 import scara_cosim
-from interop_helpers import col, libcosim, load, max_diff, ours
+from interop_helpers import col, libcosim, load, max_diff, ours, system
 from scara_cosim import cli
 from scara_cosim.cosim import results
 from scara_cosim.errors import UserError
-from scara_cosim.fmutools.fmu_files import default_paths
 from scara_cosim.interop import libcosim_engine, ssp
 from scara_cosim.system.arm import COLUMNS
 
@@ -56,10 +55,14 @@ def _common(a: np.ndarray, b: np.ndarray):
                                      (0.25, 3, 12), (1 / 3, 1, 3), (0.37, 2, 100), (0.5 + 1e-12, 1, 2)])
 def test_fixed_substeps_is_the_smallest_multiple_of_m_with_d_m_whole(d, m, M):
     sc = load([f"controller.delay_fraction={d!r}", f"experiment.plant_substeps={m}"])
-    assert ssp.fixed_substeps(sc) == M
-    run = ssp.fixed_step_scenario(sc)
-    assert run.experiment["plant_substeps"] == M and sc.experiment["plant_substeps"] == m
-    assert (run is sc) == (M == m)
+    s = system(sc)
+    assert ssp.fixed_substeps(s) == M
+    run = ssp.fixed_step_system(s)
+    steps = {c.name: c.steps for c in run.components}
+    assert steps == {"plant": M, "controller": 1} and {c.name: c.steps for c in s.components} == {"plant": m,
+                                                                                              "controller": 1}
+    assert run.source.experiment["plant_substeps"] == M and sc.experiment["plant_substeps"] == m
+    assert (run is s) == (M == m)
 
 
 @pytest.mark.parametrize("d", [5e-10, 1 - 5e-10])
@@ -67,19 +70,19 @@ def test_a_delay_within_the_tolerance_of_0_or_1_is_refused_not_run_into_a_failin
     """Review finding: d = 5e-10 passed with M = 1 (d M rounds to 0), and libcosim then failed at the
     first step (the controller refuses a step crossing t_k + d Ts); now no grid holds it: one line."""
     with pytest.raises(UserError, match=r"0 < d M < M"):
-        ssp.fixed_substeps(load([f"controller.delay_fraction={d!r}"]))
+        ssp.fixed_substeps(system(load([f"controller.delay_fraction={d!r}"])))
 
 
 def test_plant_substeps_above_the_cap_still_hold_a_delay_they_resolve():
     """Review finding: with plant_substeps > MAX_FIXED_SUBSTEPS no M was tried at all."""
     m = 2 * ssp.MAX_FIXED_SUBSTEPS
-    assert ssp.fixed_substeps(load(["controller.delay_fraction=0.5", f"experiment.plant_substeps={m}"])) == m
+    assert ssp.fixed_substeps(system(load(["controller.delay_fraction=0.5", f"experiment.plant_substeps={m}"]))) == m
 
 
 def test_a_delay_no_grid_holds_is_refused_in_one_line():
     sc = load(["controller.delay_fraction=0.1234567"])
     with pytest.raises(UserError) as exc:
-        ssp.fixed_substeps(sc)
+        ssp.fixed_substeps(system(sc))
     msg = str(exc.value)
     assert "\n" not in msg
     for part in ("controller.delay_fraction = 0.1234567", "controller.Ts = 0.01 s", "plant_substeps = 1",
@@ -90,10 +93,12 @@ def test_a_delay_no_grid_holds_is_refused_in_one_line():
 def test_libcosim_refuses_a_grid_that_is_no_whole_number_of_nanoseconds():
     with pytest.raises(UserError, match=r"delay_fraction = 0.3333333333333333: libcosim must step every FMU "
                                         r"Ts / 3 .*10000000 ns / 3 is not a whole number"):
-        ssp.timing(load([f"controller.delay_fraction={1 / 3!r}"]))
-    t = ssp.timing(load([f"controller.delay_fraction={1 / 3!r}", "controller.Ts=0.03"], stop_time=0.9))
-    assert (t.base_ns, t.controller_ns, t.substeps, t.controller_every, t.n_steps) == (
-        10_000_000, 10_000_000, 3, 1, 90)
+        ssp.timing(system(load([f"controller.delay_fraction={1 / 3!r}"])))
+    s = system(load([f"controller.delay_fraction={1 / 3!r}", "controller.Ts=0.03"], stop_time=0.9))
+    t = ssp.timing(s)
+    controller_ns = t.base_ns * t.every(s.component("controller"))      # the controller steps Ts / M too
+    assert (t.base_ns, controller_ns, t.substeps, t.controller_every, t.n_steps, t.period_ns) == (
+        10_000_000, 10_000_000, 3, 1, 90, 30_000_000)
 
 
 @pytest.fixture(scope="module")
@@ -105,9 +110,10 @@ def runs(fmu_dir):
     out = {}
     for case, (sets, M) in CASES.items():
         sc = load(sets, stop_time=3.0)
-        assert ssp.fixed_substeps(sc) == M
-        out[case] = (sc, libcosim(fmu_dir, sc, "ssp"), libcosim(fmu_dir, sc, "manual"),
-                     ours(fmu_dir, ssp.fixed_step_scenario(sc), "gauss-seidel"), ours(fmu_dir, sc, "gauss-seidel"))
+        assert ssp.fixed_substeps(system(sc)) == M
+        at_M = ours(fmu_dir, ssp.fixed_step_system(system(sc)), "gauss-seidel")
+        out[case] = (sc, libcosim(fmu_dir, sc, "ssp"), libcosim(fmu_dir, sc, "manual"), at_M,
+                     ours(fmu_dir, sc, "gauss-seidel"))
     return out
 
 
@@ -119,7 +125,11 @@ def test_libcosim_equals_our_master_on_the_same_grid(runs, fmu_dir, case):
     d, where = max_diff(lc, at_M)
     print(f"{case}: libcosim vs ours (plant_substeps = M): max |diff| = {d:.3g} ({where})")
     assert d <= TOL, (where, d)
-    assert np.array_equal(at_M, ours(fmu_dir, ssp.fixed_step_scenario(sc), "jacobi"))   # either ordering
+    assert np.array_equal(at_M, ours(fmu_dir, ssp.fixed_step_system(system(sc)), "jacobi"))   # either ordering
+    # and the fixed-step system is the scenario with plant_substeps = M, bit for bit
+    M = CASES[case][1]
+    with_M = load(CASES[case][0] + [f"experiment.plant_substeps={M}"], stop_time=3.0)
+    assert np.array_equal(at_M, ours(fmu_dir, with_M, "gauss-seidel"))
     assert np.abs(lc[:, col("tau1")]).max() > 10.0       # not a comparison of zeros
 
 
@@ -149,7 +159,7 @@ def test_libcosim_agrees_with_our_master_at_the_scenarios_own_grid(runs, case):
 
 
 def _package(fmu_dir, tmp_path, sc):
-    path = ssp.export(sc, tmp_path / "frac.ssp", default_paths(fmu_dir))
+    path = ssp.export(system(sc, fmu_dir), tmp_path / "frac.ssp")
     with zipfile.ZipFile(path) as zf:
         root = etree.fromstring(zf.read(ssp.SSD_NAME))
     return path, root
@@ -170,7 +180,7 @@ def test_the_package_steps_every_fmu_ts_over_m(fmu_dir, tmp_path):
 def test_fmpy_simulate_ssp_of_the_package_equals_our_master_on_the_same_grid(fmu_dir, tmp_path, case):
     """fmpy's row at t holds the values after the step from t: compared with our row at t + h."""
     sc = load(CASES[case][0], stop_time=3.0)
-    at_M = ours(fmu_dir, ssp.fixed_step_scenario(sc), "gauss-seidel")
+    at_M = ours(fmu_dir, ssp.fixed_step_system(system(sc)), "gauss-seidel")
     path, _ = _package(fmu_dir, tmp_path, sc)
     h = sc.Ts / CASES[case][1]
     res = simulate_ssp(str(path), stop_time=sc.experiment["stop_time"], step_size=h,
@@ -216,7 +226,7 @@ def test_the_three_fmu_system_with_a_fractional_delay(fmu_dir, need_libcosim):
     """The TorqueDisturbance steps Ts / M with the plant in both masters."""
     sc = load(["disturbance.kind=sine", "disturbance.amplitude1=40", "disturbance.frequency=1.3",
                "controller.delay_fraction=0.5", "controller.law=1"], stop_time=2.0)
-    mine = ours(fmu_dir, ssp.fixed_step_scenario(sc), "gauss-seidel")
+    mine = ours(fmu_dir, ssp.fixed_step_system(system(sc)), "gauss-seidel")
     assert np.max(np.abs(mine[:, col("d1")])) > 1.0
     for wiring in ("ssp", "manual"):
         d, where = max_diff(libcosim(fmu_dir, sc, wiring), mine)

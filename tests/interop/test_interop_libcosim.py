@@ -20,11 +20,10 @@ import zipfile
 import numpy as np
 import pytest
 
-from interop_helpers import col, libcosim, load, max_diff, ours
+from interop_helpers import col, libcosim, load, max_diff, ours, system
 from scara_cosim import cli
 from scara_cosim.cosim import results
 from scara_cosim.errors import UserError
-from scara_cosim.fmutools.fmu_files import default_paths
 from scara_cosim.interop import libcosim_engine, ssp
 from scara_cosim.system.arm import COLUMNS
 
@@ -118,10 +117,9 @@ def test_a_step_that_plain_decimals_would_miss(fmu_dir):
 
 
 def test_hand_wiring_refuses_substeps(fmu_dir):
-    paths = default_paths(fmu_dir)
-    with pytest.raises(UserError, match="plant_substeps = 2: the hand-wired libcosim system"):
-        libcosim_engine.wire_by_hand(paths["ScaraPlant"], paths["DsmcController"],
-                                     load(["experiment.plant_substeps=2"]))
+    with pytest.raises(UserError, match=r"^controller takes 1 step per period and the fastest component 2: the "
+                                        r"hand-wired libcosim system .* or experiment.plant_substeps = 1$"):
+        libcosim_engine.wire_by_hand(system(load(["experiment.plant_substeps=2"]), fmu_dir, "libcosim"))
 
 
 def test_the_exported_package_runs_in_libcosim(fmu_dir, tmp_path):
@@ -130,10 +128,11 @@ def test_the_exported_package_runs_in_libcosim(fmu_dir, tmp_path):
     assert cli.main(["export-ssp", "--set", "controller.lambda=8", "--set", "experiment.stop_time=2",
                      "--fmus", str(fmu_dir), "--out", str(out), "--quiet"]) == 0
     sc = load(["controller.lambda=8"], stop_time=2.0)
-    system = libcosim_engine.open_ssp(out)
+    s = system(sc, fmu_dir, "libcosim")
+    ex = libcosim_engine.open_ssp(out)
     rows = []
-    info = libcosim_engine.record(system, ssp.timing(sc), sc.Ts, lambda t, y, u: rows.append((t, *y, *u)) or True)
-    system.close()
+    info = libcosim_engine.record(ex, s, ssp.timing(s), lambda t, row: rows.append((t, *row)) or True)
+    ex.close()
     assert info.completed
     assert np.array_equal(np.array(rows), libcosim(fmu_dir, sc, "ssp"))
     d, _ = max_diff(np.array(rows), ours(fmu_dir, sc, "jacobi"))
@@ -164,14 +163,13 @@ def test_divergence_stops_the_run_like_ours(fmu_dir, tmp_path):
 
 def test_an_fmu_failure_is_reported_not_raised(fmu_dir):
     """The controller refuses a step that crosses its sample instant: a clean fmu_error RunInfo."""
-    sc = load([], stop_time=1.0)
-    paths = default_paths(fmu_dir)
-    system = libcosim_engine.wire_by_hand(paths["ScaraPlant"], paths["DsmcController"], sc)
+    s = system(load([], stop_time=1.0), fmu_dir, "libcosim")
+    ex = libcosim_engine.wire_by_hand(s)
     # libcosim steps 0.01 s, the controller is told to sample every 0.015 s
-    assert system.execution.real_initial_value(system.controller, system.controller_vr["Ts"], 0.015)
+    assert ex.execution.real_initial_value(ex.slaves["controller"], ex.variables["controller"]["Ts"], 0.015)
     rows = []
-    info = libcosim_engine.record(system, ssp.timing(sc), sc.Ts, lambda t, y, u: rows.append(t) or True)
-    system.close()
+    info = libcosim_engine.record(ex, s, ssp.timing(s), lambda t, row: rows.append(t) or True)
+    ex.close()
     assert not info.completed and info.stop_reason == "fmu_error"
     assert "libcosim" in info.message and info.t_end < 1.0
     assert rows and rows[-1] <= info.t_end + 1e-12
@@ -248,13 +246,11 @@ def test_bad_engine_is_refused(capsys):
 
 def test_package_used_by_the_engine_is_the_exported_one(fmu_dir, tmp_path):
     """LibcosimMaster's SSP wiring loads what export writes (same bytes as export-ssp's file)."""
-    sc = load(["controller.lambda=8"], stop_time=2.0)
-    paths = default_paths(fmu_dir)
-    m = libcosim_engine.LibcosimMaster(paths["ScaraPlant"], paths["DsmcController"])
-    system = m.system(sc, tmp_path)
-    system.close()
-    made = tmp_path / f"{sc.name}.ssp"
-    again = ssp.export(sc, tmp_path / "again.ssp", default_paths(fmu_dir))
+    s = system(load(["controller.lambda=8"], stop_time=2.0), fmu_dir, "libcosim")
+    m = libcosim_engine.LibcosimMaster(s)
+    m.execution(s, tmp_path).close()
+    made = tmp_path / f"{s.name}.ssp"
+    again = ssp.export(s, tmp_path / "again.ssp")
     assert made.read_bytes() == again.read_bytes()
     with zipfile.ZipFile(made) as zf:
         assert ssp.schema_problems(zf.read(ssp.SSD_NAME)) == []
@@ -273,7 +269,7 @@ def test_a_hand_edited_package_is_checked_before_libcosim_sees_it(fmu_dir, tmp_p
     fmi2ExitInitializationMode, so open_ssp checks the package's values first."""
     from lxml import etree
 
-    good = ssp.export(load(), tmp_path / "good.ssp", default_paths(fmu_dir))
+    good = ssp.export(system(load(), fmu_dir), tmp_path / "good.ssp")
     bad = tmp_path / "bad.ssp"
     with zipfile.ZipFile(good) as zin, zipfile.ZipFile(bad, "w") as zout:
         for entry in zin.namelist():

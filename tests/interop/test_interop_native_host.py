@@ -18,11 +18,11 @@ import fmpy
 import numpy as np
 import pytest
 
-from interop_helpers import collect, extract, load
+from interop_helpers import collect, extract, load, system
 from scara_cosim import cli
-from scara_cosim.cosim.master import COLUMNS, Master
+from scara_cosim.cosim.master import Master
 from scara_cosim.fmutools import build, native_host
-from scara_cosim.fmutools.fmu_files import default_paths
+from scara_cosim.system.arm import COLUMNS
 
 N_STEPS = 300
 PLANT_REC = ("q1", "q2", "qd1", "qd2", "qdd1", "qdd2", "E_total", "x_tip")
@@ -81,10 +81,9 @@ def _fmpy_rows(fmu_dir: Path, values=None) -> np.ndarray:
     """Our master (Gauss-Seidel) on the same system: rows t, PLANT_REC, CTRL_REC for k < N_STEPS."""
     sets = [f"{comp}.{k}=" + (str(v).lower() if isinstance(v, bool) else repr(v))
             for comp, vals in (values or {}).items() for k, v in vals.items()]
-    sc = load(sets, stop_time=N_STEPS * 0.01)
-    paths = default_paths(fmu_dir)
-    with Master(paths["ScaraPlant"], paths["DsmcController"], echo=lambda line: None) as m:
-        info, rows = collect(m, sc)
+    s = system(load(sets, stop_time=N_STEPS * 0.01), fmu_dir)
+    with Master(s, echo=lambda line: None) as m:
+        info, rows = collect(m, s)
     assert info.completed, info.message
     idx = [COLUMNS.index(n) for n in ("time",) + PLANT_REC + CTRL_REC]
     return rows[:N_STEPS, idx]
@@ -142,9 +141,9 @@ def test_standalone_fmus_in_fmpy_equal_the_plain_ones_bit_for_bit(standalone, fm
     sc = load(["controller.lambda=8"], stop_time=2.0)
     rows = []
     for d in (fmu_dir, standalone["ScaraPlant"].path.parent):
-        paths = default_paths(d)
-        with Master(paths["ScaraPlant"], paths["DsmcController"], echo=lambda line: None) as m:
-            info, r = collect(m, sc)
+        s = system(sc, d)
+        with Master(s, echo=lambda line: None) as m:
+            info, r = collect(m, s)
         assert info.completed
         rows.append(r)
     assert np.array_equal(rows[0], rows[1])

@@ -8,10 +8,9 @@ import fmpy
 import pytest
 from lxml import etree
 
-from interop_helpers import load
+from interop_helpers import load, system
 from scara_cosim import cli
 from scara_cosim.errors import UserError
-from scara_cosim.fmutools.fmu_files import default_paths
 from scara_cosim.interop import ssp
 
 NS = ssp.NS
@@ -23,7 +22,7 @@ SETS = ["controller.lambda=7.5", "controller.computation_delay=true", "controlle
 def package(fmu_dir, tmp_path_factory):
     """A package of thesis-fig13 with overrides of every parameter type: (scenario, path, .ssd root)."""
     sc = load(SETS, stop_time=2.0)
-    path = ssp.export(sc, tmp_path_factory.mktemp("ssp") / "system.ssp", default_paths(fmu_dir))
+    path = ssp.export(system(sc, fmu_dir), tmp_path_factory.mktemp("ssp") / "system.ssp")
     with zipfile.ZipFile(path) as zf:
         root = etree.fromstring(zf.read(ssp.SSD_NAME))
     return sc, path, root
@@ -39,7 +38,7 @@ def test_package_holds_the_ssd_and_both_fmus_byte_for_byte(package, fmu_dir):
 
 
 def test_ssd_is_valid_against_the_ssp_schemas(package):
-    _, path, root = package
+    sc, path, root = package
     with zipfile.ZipFile(path) as zf:
         text = zf.read(ssp.SSD_NAME)
     assert ssp.schema_problems(text) == []
@@ -50,7 +49,7 @@ def test_ssd_is_valid_against_the_ssp_schemas(package):
     assert [(e.name, e.source) for e in sd.system.elements] == [
         ("plant", "resources/ScaraPlant.fmu"), ("controller", "resources/DsmcController.fmu")]
     assert [(c.startElement, c.startConnector, c.endElement, c.endConnector)
-            for c in sd.system.connections] == list(ssp.CONNECTIONS)
+            for c in sd.system.connections] == list(ssp.connections(system(sc)))
 
 
 @pytest.mark.parametrize("damage", ["no version", "unknown element", "bad real", "element order"])
@@ -70,16 +69,18 @@ def test_schema_check_finds_damage(package, damage):
 
 
 def test_components_connectors_match_the_fmus(package, fmu_dir):
-    _, _, root = package
+    sc, _, root = package
+    links = system(sc).links
     comps = root.findall("ssd:System/ssd:Elements/ssd:Component", NS)
     assert [(c.get("name"), c.get("source"), c.get("type")) for c in comps] == [
         ("plant", "resources/ScaraPlant.fmu", "application/x-fmu-sharedlibrary"),
         ("controller", "resources/DsmcController.fmu", "application/x-fmu-sharedlibrary")]
     for comp, model in zip(comps, ("ScaraPlant", "DsmcController")):
         md = fmpy.read_model_description(str(fmu_dir / f"{model}.fmu"))
-        # every variable but the disturbance inputs, which no connection drives (see ssp.UNEXPOSED)
+        # every variable but the disturbance inputs, which no connection drives (ssp.system_structure)
         hidden = {"plant": {"tau_dist1", "tau_dist2"}, "controller": set()}[comp.get("name")]
-        assert set(ssp.UNEXPOSED[comp.get("name")]) == hidden
+        driven = {k.dst_var for k in links if k.dst == comp.get("name")}
+        assert {v.name for v in md.modelVariables if v.causality == "input"} - driven == hidden
         want = [(v.name, v.causality, v.type, v.unit or None) for v in md.modelVariables if v.name not in hidden]
         got = []
         for c in comp.findall("ssd:Connectors/ssd:Connector", NS):
@@ -175,25 +176,27 @@ def test_plain_decimal_seconds_would_lose_a_nanosecond():
 
 def test_timing_refuses_what_libcosim_cannot_step_exactly():
     with pytest.raises(UserError, match=r"controller.Ts = 1.5e-09 s is not a whole number of nanoseconds"):
-        ssp.timing(load(["controller.Ts=1.5e-9"], stop_time=3e-9))
+        ssp.timing(system(load(["controller.Ts=1.5e-9"], stop_time=3e-9)))
     with pytest.raises(UserError, match=r"plant_substeps = 3 is not a whole number of nanoseconds"):
-        ssp.timing(load(["experiment.plant_substeps=3"]))
-    t = ssp.timing(load(["experiment.plant_substeps=4", "controller.Ts=0.05"], stop_time=1.0))
-    assert (t.base_ns, t.controller_ns, t.n_samples, t.n_steps, t.stop_ns) == (
+        ssp.timing(system(load(["experiment.plant_substeps=3"])))
+    s = system(load(["experiment.plant_substeps=4", "controller.Ts=0.05"], stop_time=1.0))
+    t = ssp.timing(s)
+    assert t.period_ns == t.base_ns * t.every(s.component("controller"))      # the controller steps Ts
+    assert (t.base_ns, t.period_ns, t.n_samples, t.n_steps, t.stop_ns) == (
         12_500_000, 50_000_000, 20, 80, 1_000_000_000)
 
 
 def test_export_is_deterministic_and_leaves_no_temporary_file(fmu_dir, tmp_path):
     sc = load(SETS, stop_time=2.0)
-    a = ssp.export(sc, tmp_path / "a.ssp", default_paths(fmu_dir))
-    b = ssp.export(sc, tmp_path / "b.ssp", default_paths(fmu_dir))
+    a = ssp.export(system(sc, fmu_dir), tmp_path / "a.ssp")
+    b = ssp.export(system(sc, fmu_dir), tmp_path / "b.ssp")
     assert a.read_bytes() == b.read_bytes()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a.ssp", "b.ssp"]
 
 
 def test_export_failure_writes_nothing(tmp_path):
     with pytest.raises(UserError, match="does not exist"):
-        ssp.export(load(), tmp_path / "x.ssp", default_paths(tmp_path / "no-fmus"))
+        ssp.export(system(load(), tmp_path / "no-fmus"), tmp_path / "x.ssp")
     assert list(tmp_path.iterdir()) == []
 
 

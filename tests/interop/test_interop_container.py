@@ -19,10 +19,9 @@ import numpy as np
 import pytest
 from fmpy.validation import validate_fmu
 
-from interop_helpers import extract, gcc, load, ours
+from interop_helpers import extract, gcc, load, ours, system
 from scara_cosim import cli
 from scara_cosim.fmutools import build, native_host
-from scara_cosim.fmutools.fmu_files import default_paths
 from scara_cosim.interop import container
 from scara_cosim.system import scenario
 from scara_cosim.system.arm import COLUMNS
@@ -49,7 +48,7 @@ def _diff(res, ref, names=OUTPUTS):
 @pytest.fixture(scope="module")
 def closed_loop(fmu_dir, tmp_path_factory):
     sc = scenario.load("thesis-fig13", SETS)
-    path = container.export(sc, tmp_path_factory.mktemp("container") / "ScaraClosedLoop.fmu", default_paths(fmu_dir))
+    path = container.export(system(sc, fmu_dir), tmp_path_factory.mktemp("container") / "ScaraClosedLoop.fmu")
     return sc, path
 
 
@@ -112,8 +111,8 @@ def test_a_hosts_start_value_reaches_the_nested_fmu(closed_loop, fmu_dir):
 
 def test_zero_delay_controller_runs_the_jacobi_loop(fmu_dir, tmp_path):
     sc = load([], stop_time=3.0)
-    assert container.warnings_for(sc) and not container.warnings_for(load(SETS))
-    path = container.export(sc, tmp_path / "zero.fmu", default_paths(fmu_dir))
+    assert container.warnings_for(system(sc)) and not container.warnings_for(system(load(SETS)))
+    path = container.export(system(sc, fmu_dir), tmp_path / "zero.fmu")
     res = _simulate(path, sc)
     arm = container.EXPOSED["plant"]
     assert _diff(res, ours(fmu_dir, sc, "jacobi"), arm)[0] <= TOL
@@ -122,7 +121,7 @@ def test_zero_delay_controller_runs_the_jacobi_loop(fmu_dir, tmp_path):
 
 def test_plant_substeps_make_the_fixed_step(fmu_dir, tmp_path):
     sc = load(["controller.computation_delay=true", "experiment.plant_substeps=4"], stop_time=2.0)
-    path = container.export(sc, tmp_path / "sub.fmu", default_paths(fmu_dir))
+    path = container.export(system(sc, fmu_dir), tmp_path / "sub.fmu")
     assert float(fmpy.read_model_description(str(path)).coSimulation.fixedInternalStepSize) == 0.0025
     res = _simulate(path, sc)
     assert len(res) == 801 and _diff(res, ours(fmu_dir, sc, "gauss-seidel"))[0] <= TOL
@@ -130,7 +129,7 @@ def test_plant_substeps_make_the_fixed_step(fmu_dir, tmp_path):
 
 def test_export_is_deterministic(closed_loop, fmu_dir, tmp_path):
     sc, path = closed_loop
-    again = container.export(sc, tmp_path / "again.fmu", default_paths(fmu_dir))
+    again = container.export(system(sc, fmu_dir), tmp_path / "again.fmu")
     assert again.read_bytes() == path.read_bytes()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["again.fmu"]
 
@@ -145,7 +144,7 @@ def test_c_host_runs_it_with_standalone_fmus_inside(fmu_dir, tmp_path):
     standalone = tmp_path / "standalone"
     build.build_all(standalone, postprocess=native_host.make_standalone)
     sc = load(SETS, stop_time=3.0)
-    path = container.export(sc, tmp_path / "cl.fmu", default_paths(standalone))
+    path = container.export(system(sc, standalone), tmp_path / "cl.fmu")
     md = fmpy.read_model_description(str(path))
     vr = {v.name: v.valueReference for v in md.modelVariables}
     names = ("q1", "q2", "tau1", "tau2", "s1")
@@ -210,12 +209,12 @@ def test_a_fractional_delay_runs_in_the_container_on_the_finer_grid(fmu_dir, tmp
     from scara_cosim.interop import ssp
 
     sc = load(["controller.delay_fraction=0.3", "controller.law=2"], stop_time=2.0)
-    path = container.export(sc, tmp_path / "frac.fmu", default_paths(fmu_dir))
+    path = container.export(system(sc, fmu_dir), tmp_path / "frac.fmu")
     md = fmpy.read_model_description(str(path))
     assert float(md.coSimulation.fixedInternalStepSize) == sc.Ts / 10
-    assert container.warnings_for(sc) == []
+    assert container.warnings_for(system(sc)) == []
     res = fmpy.simulate_fmu(str(path), stop_time=2.0, output_interval=sc.Ts / 10)
-    d, where = _diff(res, ours(fmu_dir, ssp.fixed_step_scenario(sc), "gauss-seidel"))
+    d, where = _diff(res, ours(fmu_dir, ssp.fixed_step_system(system(sc)), "gauss-seidel"))
     print(f"container, d = 0.3: vs our run with plant_substeps = 10: max |diff| = {d:.3g} ({where})")
     assert d <= TOL, (d, where)
 
@@ -224,7 +223,7 @@ def test_a_disturbed_scenario_holds_the_disturbance_fmu_and_equals_our_run(fmu_d
     """robust-step-disturbance (steps of 10, 5 N.m from t = 10 s) in delay mode: three nested FMUs,
     the disturbance's d1, d2 drive the plant's tau_dist1, tau_dist2; equal to our run over 12 s."""
     sc = scenario.load("robust-step-disturbance", ["controller.computation_delay=true", "experiment.stop_time=12.0"])
-    path = container.export(sc, tmp_path / "disturbed.fmu", default_paths(fmu_dir))
+    path = container.export(system(sc, fmu_dir), tmp_path / "disturbed.fmu")
     assert validate_fmu(str(path)) == []
     with zipfile.ZipFile(path) as zf:
         names = set(zf.namelist())
@@ -245,7 +244,7 @@ def test_a_disturbed_scenario_holds_the_disturbance_fmu_and_equals_our_run(fmu_d
     # and it moves the arm: the same scenario with kind = none differs after t_start only
     calm_sc = scenario.load("robust-step-disturbance", ["controller.computation_delay=true",
                                                         "experiment.stop_time=12.0", "disturbance.kind=0"])
-    calm = container.export(calm_sc, tmp_path / "calm.fmu", default_paths(fmu_dir))
+    calm = container.export(system(calm_sc, fmu_dir), tmp_path / "calm.fmu")
     res0 = _simulate(calm, sc)
     gap = np.abs(res["q1"] - res0["q1"])
     assert gap[t < 10.0].max() <= TOL and gap[t > 11.0].max() > 1e-6

@@ -20,10 +20,9 @@ import fmpy
 import numpy as np
 import pytest
 
-from interop_helpers import extract, gcc, ours
+from interop_helpers import extract, gcc, ours, system
 from scara_cosim import cli
 from scara_cosim.fmutools import build, build_fmi3, native_host
-from scara_cosim.fmutools.fmu_files import default_paths
 from scara_cosim.interop import container
 from scara_cosim.system import scenario
 from scara_cosim.system.arm import COLUMNS
@@ -44,7 +43,7 @@ def fmi3_dir(tmp_path_factory) -> Path:
 
 def _export(fmu_dir: Path, where: Path, name, sets):
     sc = scenario.load(name, sets)
-    return sc, container.export(sc, where / "ScaraClosedLoop.fmu", default_paths(fmu_dir))
+    return sc, container.export(system(sc, fmu_dir), where / "ScaraClosedLoop.fmu")
 
 
 def _python_host(path: Path, stop: float, interval: float):
@@ -116,8 +115,9 @@ def test_nested_fmi3_container_equals_our_run_over_20_s(fmi3_dir, fmu_dir, tmp_p
 
 
 def test_nesting_warnings_name_fmi2_only(fmi3_dir, fmu_dir):
-    assert container.nesting_warnings(default_paths(fmi3_dir)) == []
-    (line,) = container.nesting_warnings(default_paths(fmu_dir))
+    sc = scenario.load("thesis-fig13")
+    assert container.nesting_warnings(system(sc, fmi3_dir)) == []
+    (line,) = container.nesting_warnings(system(sc, fmu_dir))
     assert line.startswith("DsmcController, ScaraPlant are FMI 2.0 FMUs: ") and "logging on" in line
 
 

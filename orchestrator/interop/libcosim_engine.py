@@ -381,9 +381,9 @@ def check(system: System) -> None:
     _require()
     ssp.timing(system)
     for c in system.components:
-        if c.info.fmi_version != "2.0":
-            raise UserError(f"{c.name}: {c.info.path.name} is an FMI {c.info.fmi_version} FMU, and libcosim 0.11 "
-                            f"loads FMI 2.0 FMUs only; run it with --engine fmpy")
+        problem = ssp.fmi2_problem(c.info.path, c.info.fmi_version, c.info.model_name, "libcosim 0.11")
+        if problem:              # the refusal of LibcosimMaster (ssp.require_fmi2), before anything is opened
+            raise UserError(problem)
     for name, enums in enumerations(system).items():
         c = system.component(name)
         for var in enums:

@@ -64,6 +64,7 @@ from scara_cosim.interop.ssp_files import (
     NS as NS,
     check_file_target as check_file_target,
     check_target as check_target,
+    fmi2_problem as fmi2_problem,
     require_fmi2 as require_fmi2,
     schema_dir as schema_dir,
     schema_problems as schema_problems,

@@ -69,10 +69,17 @@ def check_file_target(out: Path, suffix: str, what: str) -> Path:
 def require_fmi2(fmu, what: str) -> None:
     """UserError unless ``fmu`` (an fmu_files.FmuFile) is an FMI 2.0 FMU; ``what`` needs one."""
     md = fmu.model_description
-    if md.fmiVersion != "2.0":
-        ours = md.modelName in ("ScaraPlant", "DsmcController", "TorqueDisturbance")
-        how = ("'scara-cosim build', without --fmi-version 3" if ours else
-               f"{md.modelName} is another tool's FMU: export it from that tool as FMI 2.0")
-        raise UserError(f"FMU {fmu.path} is an FMI {md.fmiVersion} FMU: {what} needs the FMI 2.0 FMUs ({how})")
+    problem = fmi2_problem(fmu.path, md.fmiVersion, md.modelName, what)
+    if problem:
+        raise UserError(problem)
 
 
+def fmi2_problem(path, fmi_version: str, model_name: str, what: str) -> str:
+    """Why the FMU at ``path`` (``fmi_version``, ``model_name``) will not do for ``what``, which needs FMI 2.0
+    FMUs ("" when it is one)."""
+    if fmi_version == "2.0":
+        return ""
+    ours = model_name in ("ScaraPlant", "DsmcController", "TorqueDisturbance")
+    how = ("'scara-cosim build', without --fmi-version 3" if ours else
+           f"{model_name} is another tool's FMU: export it from that tool as FMI 2.0")
+    return f"FMU {path} is an FMI {fmi_version} FMU: {what} needs the FMI 2.0 FMUs ({how})"

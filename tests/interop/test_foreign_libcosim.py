@@ -26,7 +26,7 @@ import numpy as np
 import pytest
 from lxml import etree
 
-from scara_cosim import api, cli
+from scara_cosim import api, cli, engines
 from scara_cosim.errors import ScenarioError
 from scara_cosim.interop import ssp
 
@@ -118,7 +118,8 @@ def test_degree_pd_through_connections_in_libcosim(fmu_dir, foreign, deg_toml, t
     libcosim applies it (else the controller would read radians as degrees), and the loop is our
     Jacobi run of it and the C PD's libcosim loop."""
     sc = api.load_scenario(deg_toml)
-    package = ssp.export(sc, tmp_path / "deg.ssp", {"ScaraPlant": fmu_dir / "ScaraPlant.fmu"})
+    package = ssp.export(engines.system_of(sc).with_fmus({"ScaraPlant": fmu_dir / "ScaraPlant.fmu"}),
+                         tmp_path / "deg.ssp")
     with zipfile.ZipFile(package) as zf:
         root = etree.fromstring(zf.read(ssp.SSD_NAME))
     lt = "ssc:LinearTransformation"

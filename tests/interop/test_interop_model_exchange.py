@@ -15,7 +15,9 @@
 * a strict host's event iteration (every flag of fmi3UpdateDiscreteStates true before the call, as
   fmusim and the standard's pseudo-code): every flag comes back as the plant answers it, and the
   iteration ends;
-* the Euler integrator and a fractional delay are refused with one line, nothing written.
+* a fractional delay (t_k + d Ts a communication point of the one master) equals the Co-Simulation loop
+  within the same bound;
+* the Euler integrator is refused with one line, nothing written.
 """
 from __future__ import annotations
 
@@ -283,11 +285,19 @@ def test_loop_with_coulomb_friction(me_dir, fmu_dir):
     assert stuck[1:].any() and np.array_equal(ours.data["qd1"] == 0.0, stuck)
 
 
+def test_loop_with_a_fractional_delay(me_dir, fmu_dir):
+    """The torque of sample k from t_k + d Ts: a communication point of both loops (two rows per sample), where
+    the Model Exchange plant's integration stops and its input changes."""
+    sc, ours, ref = _both("thesis-fig13", me_dir, fmu_dir, ["controller.delay_fraction=0.3", "controller.law=2"],
+                          stop_time=3.0)
+    assert len(ref.data["time"]) == 2 * 300 + 1 and ref.data["time"][1] == pytest.approx(0.003, abs=1e-15)
+    _assert_within_rtol(sc, ours, ref)
+    assert np.abs(ref.data["tau1"]).max() > 10.0
+
+
 @pytest.mark.parametrize("sets, line", [
     (["plant.integrator=1"], "engine 'model-exchange': plant.integrator = 1: the Model Exchange plant is "
                              "integrated by its importer"),
-    (["controller.delay_fraction=0.5"], "engine 'model-exchange': controller.delay_fraction = 0.5: a delay "
-                                        "that is a fraction of Ts is not supported here"),
 ])
 def test_refused_before_anything_is_written(me_dir, tmp_path, capsys, sets, line):
     out = tmp_path / "out"
@@ -332,6 +342,6 @@ def test_a_state_the_plant_refuses_ends_the_run_with_its_message(me_dir, monkeyp
     with pytest.raises(api.SimulationError) as err:
         api.simulate(scenario.load("thesis-fig13", ["experiment.stop_time=0.2"]), engine="model-exchange",
                      fmus=me_dir)
-    assert "stepping failed at t = 0.05 s" in str(err.value)
+    assert "plant DOP853 integration failed at t = 0.05 s (fatal): [plant FATAL] " in str(err.value)
     assert "set_continuous_states: 4 values [nan, nan, nan, nan], expected 4 finite values" in str(err.value)
     assert not err.value.result.complete

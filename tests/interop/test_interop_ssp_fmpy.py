@@ -14,9 +14,8 @@ import pytest
 from fmpy.ssp.simulation import simulate_ssp
 
 import scara_cosim
-from interop_helpers import ours
+from interop_helpers import ours, system
 from scara_cosim.errors import UserError
-from scara_cosim.fmutools.fmu_files import default_paths
 from scara_cosim.interop import ssp, ssp_fmpy
 from scara_cosim.system import scenario
 from scara_cosim.system.arm import COLUMNS
@@ -51,7 +50,7 @@ def _diff(res, ref):
 def exported(fmu_dir, tmp_path_factory):
     sc = scenario.load("thesis-fig13", SETS)
     assert sc.experiment["stop_time"] == 20.0
-    path = ssp.export(sc, tmp_path_factory.mktemp("ssp_fmpy") / "sys.ssp", default_paths(fmu_dir))
+    path = ssp.export(system(sc, fmu_dir), tmp_path_factory.mktemp("ssp_fmpy") / "sys.ssp")
     return sc, path
 
 
@@ -92,7 +91,7 @@ def test_without_the_parameter_set_the_scenario_is_lost(exported, fmu_dir):
 def test_zero_delay_controller_gets_its_torque_one_sample_late(fmu_dir, tmp_path):
     """fmpy's simulator is a Jacobi master: computation_delay = false runs the delay-mode loop."""
     sc = scenario.load("thesis-fig13", ["experiment.stop_time=3.0"])
-    path = ssp.export(sc, tmp_path / "zero.ssp", default_paths(fmu_dir))
+    path = ssp.export(system(sc, fmu_dir), tmp_path / "zero.ssp")
     res = _fmpy(path, sc, ssp_fmpy.ssp_parameter_set(path))
     delayed = scenario.load("thesis-fig13", ["experiment.stop_time=3.0", "controller.computation_delay=true"])
     assert _diff(res, ours(fmu_dir, delayed, "gauss-seidel"))[0] <= TOL
@@ -103,12 +102,13 @@ def test_libcosim_runs_the_same_package(exported, fmu_dir, need_libcosim):
     from scara_cosim.interop.libcosim_engine import open_ssp, record
 
     sc, path = exported
-    system = open_ssp(path)
+    s = system(sc, fmu_dir, "libcosim")
+    ex = open_ssp(path)
     rows = []
     try:
-        info = record(system, ssp.timing(sc), sc.Ts, lambda t, y, u: rows.append((t, *y, *u)) or True)
+        info = record(ex, s, ssp.timing(s), lambda t, row: rows.append((t, *row)) or True)
     finally:
-        system.close()
+        ex.close()
     assert info.completed, info.message
     res = _fmpy(path, sc, ssp_fmpy.ssp_parameter_set(path))
     d, where = _diff(res, np.array(rows))
@@ -128,7 +128,7 @@ def test_simulate_ssp_sums_its_time_for_1000_s(fmu_dir, tmp_path):
     our delay-mode run to TOL, as over 20 s.  The law's samples depend on k, not on the host's t, so
     the summed times enter only through the plant's rounding of [t, t + h] (measured 7e-11 N.m)."""
     sc = scenario.load("thesis-fig13", LONG)
-    path = ssp.export(sc, tmp_path / "long.ssp", default_paths(fmu_dir))
+    path = ssp.export(system(sc, fmu_dir), tmp_path / "long.ssp")
     res = _fmpy(path, sc, ssp_fmpy.ssp_parameter_set(path))
     assert len(res) >= 10_000 and abs(res["time"][9_999] - 999.9) < 1e-9         # all 1000 s
     drift = np.abs(res["time"] - np.arange(len(res)) * sc.Ts).max()

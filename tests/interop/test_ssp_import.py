@@ -14,6 +14,7 @@ from typing import Callable, Dict, Optional
 
 import pytest
 
+from interop_helpers import system
 from scara_cosim.errors import UserError
 from scara_cosim.fmutools.fmu_files import default_paths
 from scara_cosim.interop import ssp, ssp_import, ssp_roles
@@ -22,7 +23,7 @@ from scara_cosim.system import scenario
 
 
 def _package(fmu_dir: Path, out: Path, name=None, sets=()) -> Path:
-    return ssp.export(scenario.load(name, list(sets)), out, default_paths(fmu_dir))
+    return ssp.export(system(scenario.load(name, list(sets)), fmu_dir), out)
 
 
 @pytest.fixture(scope="module")
@@ -38,7 +39,9 @@ def test_our_package_of_each_shipped_scenario_reads_back_to_its_values(name, fmu
     sc = scenario.load(name)
     path = _package(fmu_dir, tmp_path / f"{name}.ssp", name)
     d = ssp_import.read(path, tmp_path / "work")
-    comps = ssp.components(sc)
+    s = system(sc)
+    comps = tuple(c.name for c in s.components)
+    assert comps == (("plant", "controller") + (("disturbance",) if sc.disturbance is not None else ()))
     assert tuple(d.components) == comps and d.name == sc.name and d.system == "scara"
     values = {ssp.PLANT: sc.plant, ssp.CONTROLLER: sc.controller, ssp.DISTURBANCE: sc.disturbance}
     for comp in comps:
@@ -49,11 +52,11 @@ def test_our_package_of_each_shipped_scenario_reads_back_to_its_values(name, fmu
         assert c.fmi_version == "2.0" and c.model_name == ssp.MODELS[comp] and c.source == ssp.SOURCES[comp]
         assert c.fmu == tmp_path / "work" / ssp.SOURCES[comp]
         assert c.fmu.read_bytes() == default_paths(fmu_dir)[ssp.MODELS[comp]].read_bytes()
-    assert [(c.start[0], c.start[1], c.end[0], c.end[1]) for c in d.connections] == list(ssp.connections(sc))
+    assert [(c.start[0], c.start[1], c.end[0], c.end[1]) for c in d.connections] == list(ssp.connections(s))
     assert all(c.identity for c in d.connections)
     r = d.roles
     assert (r.controller, r.plant, r.disturbances) == ("controller", "plant", comps[2:])
-    assert r.sample_period == sc.Ts and r.plant_substeps == ssp.fixed_substeps(sc) == sc.experiment["plant_substeps"]
+    assert r.sample_period == sc.Ts and r.plant_substeps == ssp.fixed_substeps(s) == sc.experiment["plant_substeps"]
     assert r.plant_step == sc.Ts / r.plant_substeps and r.source == "package"
     assert d.start_time == 0.0 and d.stop_time == round(sc.experiment["stop_time"] / sc.Ts) * sc.Ts
     assert d.units["N.m"].exponents == (1, 2, -2, 0, 0, 0, 0, 0)

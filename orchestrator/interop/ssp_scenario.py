@@ -96,11 +96,10 @@ def load(path: Path, sets: Iterable[str] = (), overrides: Optional[Mapping[str, 
     algorithm = _algorithm(path)
     if algorithm is not None:
         data["master"] = {"algorithm": algorithm}
-    # our models stay ours (the package's FMU files, run from fmu_dir); our two FMUs rewired run in the
-    # generic master, with the controller taken as any FMU
+    # our models stay ours (the package's FMU files, run from fmu_dir); rewired (not plain), our plant and
+    # controller are named by their files (fmu = PATH, still ours), which lets [connections] rewire them
     generic = {role for role in comps if role not in ours}
-    if not plain and not generic:
-        generic = {"controller"}
+    by_file = set() if plain else {"plant", "controller"} & ours
     for role, comp in comps.items():
         values: Dict[str, Any] = dict(desc.parameters(comp.name))
         if role in generic:
@@ -109,6 +108,8 @@ def load(path: Path, sets: Iterable[str] = (), overrides: Optional[Mapping[str, 
                 data[role]["sample_period"] = r.sample_period
             elif role == "controller":
                 data[role]["sample_period_parameter"] = "Ts"
+        elif role in by_file:
+            data[role] = {"fmu": str(comp.fmu), **values}
         else:
             data[role] = values
     if "disturbance" not in comps:

@@ -192,7 +192,7 @@ def resolve(data: Dict[str, Any], source: Optional[str] = None) -> Scenario:
                                 f"input, ROLE.NAME, e.g. \"plant.q1\" (or {{from = ROLE.NAME, factor = F, "
                                 f"offset = O}})")
         sc.connections = dict(table)
-    if (table is not None or "reference" in data) and not sc.foreign:
+    if (table is not None or "reference" in data) and not (sc.foreign or sc.fmus):    # fmus: ours named by file
         raise UserError("[connections] and [reference] are for a loop with a foreign FMU ([plant] fmu = PATH "
                         "or [controller] fmu = PATH); our two FMUs are connected by name")
     sc.reference = sections.reference(data.get("reference"), "controller" in sc.foreign)

@@ -16,9 +16,9 @@ import numpy as np
 import pytest
 from test_ssp_import import HAND, SSV, _write
 
+from interop_helpers import system
 from scara_cosim import api
 from scara_cosim.cli.main import main
-from scara_cosim.fmutools.fmu_files import default_paths
 from scara_cosim.interop import ssp
 from scara_cosim.system import scenario
 
@@ -38,12 +38,33 @@ def _same_run(a, b) -> None:
 @pytest.mark.parametrize("name", scenario.available())
 def test_our_package_of_each_shipped_scenario_runs_bit_for_bit(name, fmu_dir, tmp_path):
     sc = scenario.load(name, SHORT)
-    pkg = ssp.export(sc, tmp_path / f"{name}.ssp", default_paths(fmu_dir))
+    pkg = ssp.export(system(sc, fmu_dir), tmp_path / f"{name}.ssp")
     ran = api.simulate(pkg, echo=lambda line: None)
     own = api.simulate(sc, fmus=fmu_dir, echo=lambda line: None)
     assert ran.scenario.fmu_dir is not None                 # the package's own FMUs ran
     assert not ran.scenario.is_foreign
     _same_run(own, ran)
+
+
+def test_the_command_runs_our_package_into_the_scenarios_result_folder(fmu_dir, tmp_path):
+    """``scara-cosim export-ssp`` then ``scara-cosim run PKG.ssp``: result.csv and units.json byte for byte, and
+    summary.json but its wall time, those of ``scara-cosim run`` of the scenario (three components here)."""
+    import json
+    name, sets = "robust-step-disturbance", ["--set", "experiment.stop_time=11", "--set", "disturbance.t_start=1.0"]
+    pkg, own, ran = tmp_path / "sys.ssp", tmp_path / "own", tmp_path / "ran"
+    assert main(["export-ssp", name, *sets, "--fmus", str(fmu_dir), "--out", str(pkg), "--quiet"]) == 0
+    assert main(["run", name, *sets, "--fmus", str(fmu_dir), "--out", str(own), "--no-plots", "--quiet"]) == 0
+    assert main(["run", str(pkg), "--out", str(ran), "--no-plots", "--quiet"]) == 0
+    for f in ("result.csv", "units.json"):
+        assert (ran / f).read_bytes() == (own / f).read_bytes(), f
+    summaries = [json.loads((d / "summary.json").read_text()) for d in (own, ran)]
+    for s in summaries:
+        s.pop("wall_time_s"), s.pop("real_time_factor")
+    assert summaries[0] == summaries[1]
+    assert summaries[0]["complete"] and summaries[0]["rows"] == 1101
+    header = (ran / "result.csv").read_text().split("\n", 1)[0].split(",")
+    d1 = np.loadtxt(ran / "result.csv", delimiter=",", skiprows=1)[:, header.index("d1")]
+    assert d1[0] == 0.0 and d1[-1] == 10.0                  # the package's disturbance acted
 
 
 @pytest.fixture(scope="module")
@@ -56,7 +77,7 @@ def pd(tmp_path_factory):
 def test_a_package_with_a_foreign_controller_runs_it(pd, fmu_dir, tmp_path):
     """export-ssp with --controller-fmu, then run: the rows of run --controller-fmu, bit for bit."""
     sc = scenario.load(None, SHORT, controller_fmu=pd)
-    pkg = ssp.export(sc, tmp_path / "pd.ssp", default_paths(fmu_dir))
+    pkg = ssp.export(system(sc, fmu_dir), tmp_path / "pd.ssp")
     with zipfile.ZipFile(pkg) as zf:
         assert "resources/controller-PdController.fmu" in zf.namelist()
     ran = api.simulate(pkg, echo=lambda line: None)
@@ -78,7 +99,7 @@ def test_a_package_whose_connections_convert_units(fmu_dir, tmp_path):
         '"controller.rate1" = "plant.qd1"\n"controller.rate2" = "plant.qd2"\n'
         '"plant.tau1" = "controller.torque1"\n"plant.tau2" = "controller.torque2"\n')
     sc = scenario.load(str(tmp_path / "deg.toml"))
-    pkg = ssp.export(sc, tmp_path / "deg.ssp", default_paths(fmu_dir))
+    pkg = ssp.export(system(sc, fmu_dir), tmp_path / "deg.ssp")
     ssd = zipfile.ZipFile(pkg).read("SystemStructure.ssd").decode()
     assert ssd.count("LinearTransformation") == 6
     ran = api.simulate(pkg, echo=lambda line: None)
@@ -96,6 +117,7 @@ def test_a_hand_written_package_runs_with_set_by_component_name(fmu_dir, tmp_pat
     pkg = _write(tmp_path / "hand.ssp", fmu_dir, ssd=ssd, ssv=SSV)
     res = api.simulate(pkg, overrides=["ctrl.lambda=7"], echo=lambda line: None)
     sc = res.scenario
+    assert not sc.foreign and sorted(sc.fmus) == ["controller", "plant"]     # ours, from the package's files
     assert sc.controller["lambda"] == 7.0 and sc.controller["Ts"] == 0.02
     assert sc.plant["M2"] == 0.7 and sc.plant["b1"] == 0.3 and sc.experiment["plant_substeps"] == 4
     assert res.summary["complete"] is True and res.data["time"][-1] == pytest.approx(3.0)
@@ -121,7 +143,7 @@ def test_a_jacobi_scenario_round_trips_with_its_algorithm(fmu_dir, tmp_path):
     """SSP says nothing of the master's algorithm: our export annotates a non-default one, and the run of
     the package uses it (thesis-fig29 converges under Gauss-Seidel but diverges under Jacobi)."""
     sc = scenario.load("thesis-fig29", SHORT + ['master.algorithm="jacobi"'])
-    pkg = ssp.export(sc, tmp_path / "jacobi.ssp", default_paths(fmu_dir))
+    pkg = ssp.export(system(sc, fmu_dir), tmp_path / "jacobi.ssp")
     ran = api.simulate(pkg, echo=lambda line: None)
     assert ran.scenario.master["algorithm"] == "jacobi"
     _same_run(api.simulate(sc, fmus=fmu_dir, echo=lambda line: None), ran)

@@ -93,7 +93,7 @@ class ResultSink:
         self.i = 0
         self.rows = 0
         self.t_diverged: Optional[float] = None
-        self.nonfinite: Optional[Tuple[float, str]] = None
+        self.nonfinite: Optional[Tuple[float, str, float]] = None     # (time, column, value)
         self.t_last = 0.0
         # for the tail of a run that stops early: where each flushed chunk starts in the CSV
         # (time, file offset), or, with no CSV, the last HISTORY_ROWS rows in memory (or the store)
@@ -147,7 +147,7 @@ class ResultSink:
         ok = True
         if self.nonfinite is None and self.t_diverged is None and not np.isfinite(block).all():
             r, c = (int(x) for x in np.argwhere(~np.isfinite(block))[0])
-            self.nonfinite = (float(block[r, 0]), self.names[c])
+            self.nonfinite = (float(block[r, 0]), self.names[c], float(block[r, c]))
             block = block[:r]
             ok = False
         if len(block):

@@ -45,15 +45,15 @@ def scenario_toml(system: System) -> str:
     return str(to_toml())
 
 
-def nonfinite(system: System, info: RunInfo, where: Tuple[float, str]) -> RunInfo:
+def nonfinite(system: System, info: RunInfo, where: Tuple[float, str, float]) -> RunInfo:
     """A run the sink stopped at a value that is not a finite number, as the failure of its component."""
-    t, column = where
+    t, column, value = where
     col = next((c for c in system.columns if c.name == column), None)
     comp = col.component if col is not None and col.component else column
     var = col.variable if col is not None and col.variable else column
     fmi3 = col is not None and col.component and system.component(col.component).info.fmi_version.startswith("3.")
     call = "fmi3GetFloat64" if fmi3 else "fmi2GetReal"
-    msg = f"{comp} {call} at t = {t:.6g} s returned {var} = nan or inf: not a finite number"
+    msg = f"{comp} {call} at t = {t:.6g} s returned {var} = {value!r}: not a finite number"
     return RunInfo(False, "fmu_error", t, msg, info.n_deriv, info.log, comp, call, "not finite")
 
 

@@ -51,7 +51,8 @@ def available_scenarios() -> List[str]:
 
 
 def load_scenario(name_or_path: ScenarioLike = None, overrides: Overrides = None, *,
-                  controller_fmu: Optional[PathLike] = None, plant_fmu: Optional[PathLike] = None) -> Scenario:
+                  controller_fmu: Optional[PathLike] = None, plant_fmu: Optional[PathLike] = None,
+                  roles: Sequence[str] = ()) -> Any:
     """A validated scenario: a shipped name (``"thesis-fig25"``, see ``available_scenarios()``), a path
     to a .toml file, None (thesis-fig13), or a Scenario (checked again, e.g. after editing its dicts).
 
@@ -62,7 +63,10 @@ def load_scenario(name_or_path: ScenarioLike = None, overrides: Overrides = None
 
     ``controller_fmu``, ``plant_fmu``: an FMU this project did not build in that role (FMI 2.0 or 3.0
     Co-Simulation; a relative path is relative to the working folder); its section's values are
-    checked against its model description (README, "Foreign FMUs")."""
+    checked against its model description (README, "Foreign FMUs").
+
+    An SSP package (a .ssp archive, a package folder, a .ssd file, or a system file whose ``package``
+    names one) is read with ``load_package``; ``roles``: ``["controller=NAME", ...]``."""
     sets, values = _split(overrides)
     if isinstance(name_or_path, Scenario):
         data = name_or_path.as_dict()
@@ -73,15 +77,46 @@ def load_scenario(name_or_path: ScenarioLike = None, overrides: Overrides = None
         sc = scenarios.resolve(data, source=name_or_path.source)
         sc.fmu_dir = name_or_path.fmu_dir
         return sc
-    from scara_cosim.interop import ssp_scenario
-    if ssp_scenario.is_package(name_or_path):
+    package = _package(name_or_path)
+    if package is not None:
         if plant_fmu is not None or controller_fmu is not None:
             raise ScenarioError("an SSP package brings its own FMUs: swap one in the package, or run a scenario "
                                 "with --plant-fmu/--controller-fmu")
-        return ssp_scenario.load(Path(os.fspath(cast(PathLike, name_or_path))), sets, values)[0]
+        return load_package(package[0], sets, values, package[1], roles)
     return scenarios.load(None if name_or_path is None else os.fspath(name_or_path), sets, values,
                           plant_fmu=None if plant_fmu is None else os.fspath(plant_fmu),
                           controller_fmu=None if controller_fmu is None else os.fspath(controller_fmu))
+
+
+def _package(name_or_path: Any) -> Optional[Tuple[Path, Optional[Path]]]:
+    """(package, system file) when ``name_or_path`` names an SSP package or a system file of one, else None."""
+    from scara_cosim.interop import ssp_system
+    if not isinstance(name_or_path, (str, os.PathLike)):
+        return None
+    p = Path(os.fspath(name_or_path))
+    if ssp_system.is_package(p):
+        return p, None
+    if p.suffix.lower() == ".toml" and p.is_file():
+        import tomllib
+        try:
+            data = tomllib.loads(p.read_text(encoding="utf-8"))
+        except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
+            return None                     # scenario.load says what is wrong with it
+        if isinstance(data.get("package"), str):
+            return (p.parent / data["package"]), p
+    return None
+
+
+def load_package(path: PathLike, sets: Sequence[str] = (), values: Optional[Mapping[str, Any]] = None,
+                 system_file: Optional[PathLike] = None, roles: Sequence[str] = ()) -> Any:
+    """An SSP package as what runs it: a package of our arm (one of this project's models in it) as its
+    Scenario (the scenario that exported it, bit for bit); any other as a System read directly
+    (interop/ssp_system.py: nested systems, any number of components, no roles needed)."""
+    from scara_cosim.interop import ssp_scenario, ssp_system
+    p = Path(os.fspath(path))
+    if p.suffix.lower() == ".ssp" and system_file is None and not roles and ssp_system.has_our_models(p):
+        return ssp_scenario.load(p, sets, values)[0]
+    return ssp_system.load(p, sets, values, None if system_file is None else Path(os.fspath(system_file)), roles)
 
 
 # ------------------------------------------------------------------------------------------ simulate
@@ -135,16 +170,25 @@ def simulate(scenario: ScenarioLike = None, *, overrides: Overrides = None, out:
     from scara_cosim import engines
     from scara_cosim.cosim import results
 
-    sc = load_scenario(scenario, overrides, controller_fmu=controller_fmu, plant_fmu=plant_fmu)
-    sc, stop_rule = _adaptive(sc, adaptive_stop, max_stop_time, _echo(echo))
+    from scara_cosim.system.model import System
+    sc = scenario if isinstance(scenario, System) and overrides is None else load_scenario(
+        scenario, overrides, controller_fmu=controller_fmu, plant_fmu=plant_fmu)
+    if isinstance(sc, System):
+        if adaptive_stop:
+            raise ScenarioError(f"{sc.name}: adaptive_stop predicts our arm's loop; this system is read from an "
+                                f"SSP package: give its stop time (experiment.stop_time)")
+        stop_rule = None
+    else:
+        sc, stop_rule = _adaptive(sc, adaptive_stop, max_stop_time, _echo(echo))
     folder = None if out is None else Path(out)
     if plots and folder is None:
         raise ScenarioError("plots=True writes the figures into the result folder: give out=DIR "
                             "(or draw them with Result.plot)")
     store = _store(sc) if folder is None else None
-    if sc.fmu_dir is not None and fmus is not None:
+    fmu_dir = getattr(sc, "fmu_dir", None)
+    if fmu_dir is not None and fmus is not None:
         raise ScenarioError(f"fmus={os.fspath(fmus)!r}: the SSP package {sc.source} brings its own FMUs")
-    summary = engines.simulate(sc, folder, engine, Path(sc.fmu_dir) if sc.fmu_dir else None if fmus is None
+    summary = engines.simulate(sc, folder, engine, Path(fmu_dir) if fmu_dir else None if fmus is None
                                else Path(fmus), echo=_echo(echo),
                                progress_bar=progress, quiet=not progress, store=store)
     if stop_rule is not None:
@@ -152,7 +196,7 @@ def simulate(scenario: ScenarioLike = None, *, overrides: Overrides = None, out:
         if folder is not None:
             results.write_json(folder / results.SUMMARY, summary)
     figures: List[Path] = []
-    if plots and folder is not None and summary["rows"] > 1:
+    if plots and folder is not None and summary["rows"] > 1 and not isinstance(sc, System):
         from scara_cosim.plots import run_figures
         figures = run_figures.plot_folder(folder)
     ran = engines.ran(engine, sc)

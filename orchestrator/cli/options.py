@@ -18,6 +18,13 @@ def add_set_argument(p: argparse.ArgumentParser, help: str) -> None:
     p.add_argument("--set", dest="sets", action="append", default=[], metavar="SECTION.KEY=VALUE", help=help)
 
 
+def add_role_argument(p: argparse.ArgumentParser) -> None:
+    """The repeatable --role ROLE=COMPONENT option of SSP packages (``args.roles``)."""
+    p.add_argument("--role", dest="roles", action="append", default=[], metavar="ROLE=COMPONENT",
+                   help="an SSP package's component in a role: controller=NAME or plant=NAME (repeatable; "
+                        "also [roles] in system.toml)")
+
+
 def add_export_arguments(p: argparse.ArgumentParser, set_help: str, out_metavar: str, out_help: str,
                          out_default: Optional[Path] = None) -> None:
     """The options of the commands that write one scenario as a file for other tools (export-ssp,

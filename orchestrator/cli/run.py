@@ -5,7 +5,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from scara_cosim.cli.options import add_fmus_argument, add_foreign_arguments, add_set_argument
+from scara_cosim.cli.options import add_fmus_argument, add_foreign_arguments, add_role_argument, add_set_argument
 from scara_cosim.engines import ENGINES
 from scara_cosim.system import scenario
 
@@ -41,12 +41,17 @@ holds Ts), else its DefaultExperiment stepSize. Its outcome is judged on the tra
 against [reference] (offset1, amp1, offset2, amp2, omega: the thesis' by default) and on the
 torque. result.csv then holds every Real output of every FMU.
 
-SSP packages: SCENARIO may be an SSP 1.0 package (system.ssp, from export-ssp or another
-tool): its components, connections (with their unit conversions), parameter bindings and
-DefaultExperiment run with this master; --set COMPONENT.NAME=VALUE sets a parameter by its
-component's name or role. Which component is the controller and its sample period come from
-the package (our FMUs by name, osp:StepSizeHint), else from system.toml beside it ([roles]
-controller, plant, disturbances, sample_period, plant_step).
+SSP packages: SCENARIO may be an SSP 1.0 or 2.0 package of any tool (system.ssp, an unzipped
+package folder, or a .ssd file): its components (nested systems flattened, named sub.comp),
+connections (through system connectors, with their transformations and unit conversions),
+parameter bindings (with parameter mappings) and DefaultExperiment run with this master; every
+component's Real outputs go to result.csv as COMPONENT.OUTPUT, and the outcome is completed or
+failed. Each component's step comes from the package's osp: and oms: annotations, else its FMU's
+DefaultExperiment stepSize (summary.json: package.steps). system.toml beside the package (or a
+system file with package = "PKG.ssp") adds [roles], sample_period, [steps], [values],
+[connections], [outcome], stop_time, algorithm; --set COMPONENT.NAME=VALUE, --set
+steps.COMPONENT=T, --role controller=NAME do the same on the command line. A package of our
+arm (export-ssp) runs as the scenario that exported it.
 """
 
 
@@ -62,6 +67,7 @@ def register(sub) -> None:
     p.add_argument("--quiet", action="store_true", help="print nothing but errors; no progress bar")
     add_fmus_argument(p)
     add_foreign_arguments(p)
+    add_role_argument(p)
     p.add_argument("--engine", choices=ENGINES, default="fmpy",
                    help="FMI master: fmpy = this project's master (Gauss-Seidel or Jacobi, default); "
                         "libcosim = the Open Simulation Platform's fixed-step master through the exported "
@@ -83,7 +89,8 @@ def register(sub) -> None:
 def run(args: argparse.Namespace) -> int:
     from scara_cosim import api
 
-    sc = api.load_scenario(args.scenario, args.sets, controller_fmu=args.controller_fmu, plant_fmu=args.plant_fmu)
+    sc = api.load_scenario(args.scenario, args.sets, controller_fmu=args.controller_fmu, plant_fmu=args.plant_fmu,
+                           roles=args.roles)
     out = args.out if args.out is not None else Path("results") / sc.name
     echo = (lambda line: None) if args.quiet else (lambda line: print(line, file=sys.stderr))
     try:

@@ -104,6 +104,9 @@ def summary(system: System, master: Any, sink: results.ResultSink, info: Optiona
     if info is not None and info.stop_reason == "fmu_error" and info.component is not None:
         out["failure"] = {"component": info.component, "call": info.call, "status": info.status, "time": info.t_end}
     out.update(_loop(system, master))
+    more = getattr(system.source, "summary_keys", None)     # what the system was read from says (a package)
+    if more is not None:
+        out.update(more())
     return out
 
 

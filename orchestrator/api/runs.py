@@ -11,7 +11,7 @@ import logging
 import os
 import warnings
 from pathlib import Path
-from typing import Any, Callable, Dict, List, Mapping, Optional, Sequence, Tuple, Union, cast
+from typing import Any, Callable, Dict, List, Mapping, Optional, Sequence, Tuple, Union
 
 from scara_cosim.api.reports import BuiltFmus
 from scara_cosim.api.result import Result, SimulationError
@@ -169,7 +169,6 @@ def simulate(scenario: ScenarioLike = None, *, overrides: Overrides = None, out:
     leaves result.partial.csv and a summary with "complete": false."""
     from scara_cosim import engines
     from scara_cosim.cosim import results
-
     from scara_cosim.system.model import System
     sc = scenario if isinstance(scenario, System) and overrides is None else load_scenario(
         scenario, overrides, controller_fmu=controller_fmu, plant_fmu=plant_fmu)

@@ -34,6 +34,7 @@ COMMANDS = {
     "bench": "scara_cosim.cli.bench",
     "study": "scara_cosim.cli.study",
     "identify": "scara_cosim.cli.identify",
+    "cache": "scara_cosim.cli.cache",
 }
 
 DESCRIPTION = """\

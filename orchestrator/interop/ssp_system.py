@@ -35,7 +35,7 @@ from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple
 from scara_cosim.errors import UserError
 from scara_cosim.interop import ssp_flat, ssp_options
 from scara_cosim.interop.ssp_source import Source
-from scara_cosim.system.model import Column, Component, Link, Outcome, System, default_order
+from scara_cosim.system.model import Column, Component, Link, System, default_order
 
 RUN_FMI = ("2.0", "3.0")              # the FMI versions the master runs
 RUN_TYPES = ("Real",)                 # the types of links the master runs
@@ -126,7 +126,7 @@ def refusal(flat: ssp_flat.Flat) -> Optional[str]:
                     f"(give the package a Co-Simulation FMU)")
         if md.fmiVersion not in RUN_FMI:
             return (f"{where} is an FMI {md.fmiVersion} FMU: the master runs FMI {' and '.join(RUN_FMI)} so far "
-                    f"(libcosim runs it: --engine libcosim is not for packages yet; use libcosimpy directly)")
+                    f"(export the model as an FMI 2.0 Co-Simulation FMU from its tool)")
         folder = platform_tuple if md.fmiVersion.startswith("3.") else platform
         binary = f"binaries/{folder}/{md.coSimulation.modelIdentifier}{sharedLibraryExtension}"
         import io
@@ -193,8 +193,10 @@ def _system(flat: ssp_flat.Flat, opts: ssp_options.Options, files: Dict[str, Pat
     for c in flat.components.values():
         try:
             info = foreign.describe(files[c.member], c.name)
-        except UserError as exc:
-            raise UserError(str(exc).replace(str(files[c.member]), f"{flat.source.name}: {c.member}")) from None
+        except UserError as exc:            # named by its member, never by the cache's path
+            text = str(exc).replace(f"{c.name} FMU {files[c.member]} ", "")
+            raise UserError(f"{flat.source.name}: component {c.name} ({c.member}): "
+                            f"{text.replace(str(files[c.member]), c.member)}") from None
         values = dict(c.values)
         for var, value in opts.values.get(c.name, {}).items():
             values[var] = ssp_options.coerce(info, c.name, var, value)
@@ -259,7 +261,8 @@ def _unit(c: Component, var: str) -> str:
     return u.name if u is not None else ""
 
 
-def _links(flat: ssp_flat.Flat, opts: ssp_options.Options, comps: List[Component]) -> Tuple[Tuple[Link, ...], List[str]]:
+def _links(flat: ssp_flat.Flat, opts: ssp_options.Options,
+           comps: List[Component]) -> Tuple[Tuple[Link, ...], List[str]]:
     by = {c.name: c for c in comps}
     notes: List[str] = []
     links: Dict[Tuple[str, str], Link] = {}

@@ -5,7 +5,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from scara_cosim.cli.options import add_fmus_argument, add_foreign_arguments, add_set_argument
+from scara_cosim.cli.options import add_fmus_argument, add_foreign_arguments, add_role_argument, add_set_argument
 from scara_cosim.cosim import setups
 
 HELP = """\
@@ -40,6 +40,14 @@ examples:
   scara-cosim sweep --grid controller.Ts=0.005:0.2:160 --grid controller.lambda=1:60:160 --log controller.Ts \
       --setup thesis --refine 5 --show-cosimulated     (a 160 x 160 map, about a tenth of it co-simulated)
   scara-cosim sweep ... --scheduler tcp://10.0.0.5:8786     (a Dask cluster; pip install 'scara-cosim[dask]')
+
+SSP packages: SCENARIO may be a package of any tool (system.ssp, a folder, a .ssd): --grid
+COMPONENT.NAME=START:STOP:COUNT sweeps a parameter of a component (by its name, or by its role:
+controller.Ts), or its step (controller.step); with roles.controller and sample_period_parameter
+in system.toml the controller's step follows its sample-period parameter. Each cell is judged on
+the signals [outcome] names (tracking: converged, chattering, diverged; else completed or
+failed); sweep.csv, sweep.json and map.png as above (no setup, no analytic boundary).
+  scara-cosim sweep motor.ssp --grid controller.Ts=0.02:0.3:15
 """
 
 
@@ -62,6 +70,7 @@ def register(sub) -> None:
     p.add_argument("--resume", action="store_true", help="complete an interrupted sweep in DIR")
     add_fmus_argument(p)
     add_foreign_arguments(p)
+    add_role_argument(p)
     p.add_argument("--no-reuse", action="store_true",
                    help="re-instantiate the FMUs for every cell (slower; for benchmarks)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -79,9 +88,30 @@ def register(sub) -> None:
     p.set_defaults(func=run)
 
 
+def _package_sweep(args: argparse.Namespace) -> int:
+    from scara_cosim.studies import package_sweep
+    path = Path(args.scenario)
+    out = args.out if args.out is not None else Path("results") / f"sweep-{path.stem}"
+    rows = package_sweep.sweep(path, args.grid, args.log, args.sets, args.roles, out, progress=not args.quiet)
+    names = [g.split("=", 1)[0].strip() for g in args.grid]
+    if not args.no_plots:
+        package_sweep.plot(out, rows, names, title=f"{path.name}: " + " x ".join(names))
+    counts: dict = {}
+    for r in rows:
+        counts[r["outcome"] or r["stop_reason"]] = counts.get(r["outcome"] or r["stop_reason"], 0) + 1
+    print(f"{len(rows)} cells: " + ", ".join(f"{v} {k}" for k, v in sorted(counts.items()))
+          + f"; results in {out}/ (sweep.csv" + ("" if args.no_plots else ", map.png") + ")")
+    return 0
+
+
 def run(args: argparse.Namespace) -> int:
     from scara_cosim import api
     from scara_cosim.studies import grid
+
+    if args.scenario is not None:
+        from scara_cosim.interop import ssp_system
+        if ssp_system.is_package(args.scenario) and not ssp_system.has_our_models(Path(args.scenario)):
+            return _package_sweep(args)
 
     out = args.out
     if out is None:      # the default folder is named after the base scenario: the request is checked first

@@ -6,6 +6,7 @@ A system file (every key optional)::
     stop_time = 10.0               # [s]; default: the DefaultExperiment's stopTime, else 1 s
     start_time = 0.0               # only 0: run a package whose startTime is not 0 from t = 0
     sample_period = 0.01           # [s] the controller's step (needs roles.controller)
+    sample_period_parameter = "Ts" # or: the controller's parameter that holds its sample period (its step)
     algorithm = "jacobi"           # or "gauss-seidel" (default: the package's, else jacobi)
 
     [roles]                        # the sampled-data loop: which component is which
@@ -40,8 +41,8 @@ from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple
 
 from scara_cosim.errors import UserError
 
-TOP_KEYS = ("package", "stop_time", "start_time", "sample_period", "algorithm", "roles", "steps", "values",
-            "connections", "outcome")
+TOP_KEYS = ("package", "stop_time", "start_time", "sample_period", "sample_period_parameter", "algorithm", "roles",
+            "steps", "values", "connections", "outcome")
 ROLE_KEYS = ("controller", "plant", "disturbances", "sample_period")
 ALGORITHMS = ("jacobi", "gauss-seidel")
 
@@ -54,7 +55,9 @@ class Options:
     stop_time: Optional[float] = None
     start_time: Optional[float] = None
     sample_period: Optional[float] = None
+    sample_period_parameter: Optional[str] = None
     algorithm: Optional[str] = None
+    whole_stop: bool = False            # round the stop time up to whole periods (a sweep's cells)
     roles: Dict[str, str] = field(default_factory=dict)         # role -> component
     disturbances: List[str] = field(default_factory=list)
     steps: Dict[str, float] = field(default_factory=dict)
@@ -122,6 +125,10 @@ def read(package: Path, system_file: Optional[Path], sets: Sequence[str], overri
         o.start_time = 0.0
     if "algorithm" in data:
         o.algorithm = _algorithm(f"{w}: algorithm", data["algorithm"])
+    if "sample_period_parameter" in data:
+        if not isinstance(data["sample_period_parameter"], str):
+            raise UserError(f"{w}: sample_period_parameter must be the name of the controller's parameter")
+        o.sample_period_parameter = data["sample_period_parameter"]
     table = data.get("roles", {})
     if not isinstance(table, dict):
         raise UserError(f"{w}: [roles] must be a table")
@@ -166,9 +173,10 @@ def read(package: Path, system_file: Optional[Path], sets: Sequence[str], overri
     for text in texts:
         _set(o, text, comps)
     o.sets = list(texts)
-    if o.sample_period is not None and "controller" not in o.roles:
-        raise UserError(f"sample_period is the controller's step: give roles.controller in {w} (or --role "
-                        f"controller=NAME)")
+    for key in ("sample_period", "sample_period_parameter"):
+        if getattr(o, key) is not None and "controller" not in o.roles:
+            raise UserError(f"{key} is the controller's step: give roles.controller in {w} (or --role "
+                            f"controller=NAME)")
     return o
 
 
@@ -288,7 +296,7 @@ def to_toml(package: Path, o: Options) -> str:
     """A system file that runs the package as ``o`` says (scenario.toml of a package's run)."""
     import tomli_w
     data: Dict[str, Any] = {"package": str(Path(package).resolve())}
-    for key in ("stop_time", "start_time", "sample_period", "algorithm"):
+    for key in ("stop_time", "start_time", "sample_period", "sample_period_parameter", "algorithm"):
         if getattr(o, key) is not None:
             data[key] = getattr(o, key)
     if o.roles or o.disturbances:

@@ -86,12 +86,21 @@ def has_our_models(path: Path) -> bool:
     return any(c.md.modelName in ssp_scenario.OURS for c in flat.components.values())
 
 
-def _step_of(flat: ssp_flat.Flat, c: ssp_flat.Comp, opts: ssp_options.Options,
-             role: Optional[str]) -> Tuple[Optional[float], str]:
+def _step_of(flat: ssp_flat.Flat, c: ssp_flat.Comp, opts: ssp_options.Options, role: Optional[str],
+             values: Dict[str, Any], info: Any) -> Tuple[Optional[float], str]:
     if c.name in opts.steps:
         return opts.steps[c.name], opts.steps_source.get(c.name, "system.toml")
     if role == "controller" and opts.sample_period is not None:
         return opts.sample_period, "sample_period"
+    name = opts.sample_period_parameter
+    if role == "controller" and name is not None:
+        var = info.variables.get(name)
+        if var is None or var.type != "Real" or var.causality != "parameter":
+            raise UserError(f"sample_period_parameter = {name!r}: not a Real parameter of the controller {c.name}")
+        value = values.get(name, var.start)
+        if value is None or not float(value) > 0:
+            raise UserError(f"sample_period_parameter = {name!r}: {c.name}.{name} = {value!r} is not a period > 0")
+        return float(value), f"controller parameter {name}"
     base = flat.base_step
     if c.hint is not None:
         if base is None:
@@ -151,15 +160,16 @@ def _link_refusal(flat: ssp_flat.Flat, hop: ssp_flat.Hop, t: str) -> Optional[st
 
 
 def load(path: Path, sets: Sequence[str] = (), overrides: Optional[Mapping[str, Any]] = None,
-         system_file: Optional[Path] = None, roles: Sequence[str] = ()) -> System:
+         system_file: Optional[Path] = None, roles: Sequence[str] = (), whole_stop: bool = False) -> System:
     """The System of the package at ``path`` (module docstring); UserError (one line) before anything is
     written for what is wrong or cannot run.  ``system_file``: the system.toml (default: beside the
     package, when it exists); ``sets``: ``--set`` texts, ``overrides`` a dict of them; ``roles``:
-    ``--role ROLE=COMPONENT`` texts."""
+    ``--role ROLE=COMPONENT`` texts; ``whole_stop``: the stop time rounded up to whole periods."""
     path = Path(path)
     with Source(path) as src:
         flat = ssp_flat.read(src)
         opts = ssp_options.read(path, system_file, sets, overrides, roles, list(flat.components))
+        opts.whole_stop = whole_stop
         why = refusal(flat)
         if why is not None:
             raise UserError(why)
@@ -200,7 +210,7 @@ def _system(flat: ssp_flat.Flat, opts: ssp_options.Options, files: Dict[str, Pat
         values = dict(c.values)
         for var, value in opts.values.get(c.name, {}).items():
             values[var] = ssp_options.coerce(info, c.name, var, value)
-        h, where = _step_of(flat, c, opts, role_of.get(c.name))
+        h, where = _step_of(flat, c, opts, role_of.get(c.name), values, info)
         if h is None:
             hint = ("sample_period = T in system.toml" if role_of.get(c.name) == "controller"
                     else f"steps.{_quote(c.name)} = T in system.toml (or --set steps.{c.name}=T)")
@@ -224,6 +234,9 @@ def _system(flat: ssp_flat.Flat, opts: ssp_options.Options, files: Dict[str, Pat
         raise UserError(f"{flat.source.name}: the DefaultExperiment's startTime is {start!r} s: this master starts "
                         f"at t = 0; give start_time = 0 in system.toml to run the package from t = 0")
     n = stop / P
+    if opts.whole_stop:
+        import math
+        n = float(max(1, math.ceil(n - 1e-9)))
     if abs(n - round(n)) > 1e-6 * max(1.0, n) or round(n) < 1:
         raise UserError(f"{flat.source.name}: the stop time {stop!r} s is not a whole number of the period {P!r} s "
                         f"(the common multiple of the components' steps): give stop_time = "

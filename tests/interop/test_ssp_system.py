@@ -391,3 +391,30 @@ def test_the_cache_is_bounded_and_cleaned(tmp_path, cache, capsys):
     assert main(["cache", "clean"]) == 0
     out = capsys.readouterr().out
     assert out.startswith("removed 1 extracted package") and not any(ssp_source.cache_root().glob("*"))
+
+
+@needs_gcc
+def test_a_sweep_of_the_packages_sample_period_maps_the_analytic_stability_limit(fmus, tmp_path, capsys):
+    """The speed loop under the one-sample-delay PI (Jacobi, the delayed build): its critical sample period is
+    where the spectral radius of its exact sampled loop (foreign_fmus.loop_matrix, delay 1) crosses 1; the
+    map over controller.Ts, each cell judged on motor.speed, converges below it and diverges above it."""
+    critical = F.critical_sample_period(lambda T: F.spectral_radius(F.loop_matrix(T, delay=1)))
+    path = P.write(tmp_path / "motor.ssp", P.ssd(flat_loop()), {"resources/motor.fmu": fmus["motor"],
+                                                                 "resources/pi.fmu": fmus["pi"]})
+    (tmp_path / "motor.toml").write_text(
+        'stop_time = 6.0\nsample_period_parameter = "Ts"\n[roles]\ncontroller = "pi"\n[steps]\nmotor = 0.002\n'
+        '[outcome]\ntracked = ["motor.speed"]\nreference = [1.0]\ncommands = ["pi.command"]\nbound = 100.0\n'
+        '[values]\n"pi.command_min" = -1e12\n"pi.command_max" = 1e12\n', encoding="utf-8")
+    assert 0.03 < critical < 0.05
+    grid = "controller.Ts=0.02:0.06:5"
+    assert main(["sweep", str(path), "--grid", grid, "--out", str(tmp_path / "map"), "--quiet"]) == 0
+    assert "5 cells:" in capsys.readouterr().out
+    import csv
+    rows = list(csv.DictReader(open(tmp_path / "map" / "sweep.csv")))
+    outcomes = {float(r["controller.Ts"]): r["outcome"] for r in rows}
+    assert all(o == "converged" for ts, o in outcomes.items() if ts < 0.9 * critical), outcomes
+    assert all(o == "diverged" for ts, o in outcomes.items() if ts > 1.1 * critical), outcomes
+    assert (tmp_path / "map" / "map.png").is_file()
+    # each cell's step followed the swept period
+    s = ssp_system.load(path, ["controller.Ts=0.05"], whole_stop=True)
+    assert s.source.steps["pi"] == (0.05, "controller parameter Ts") and s.stop_time == pytest.approx(6.0)

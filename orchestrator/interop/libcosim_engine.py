@@ -12,6 +12,10 @@ Two ways to build the libcosim execution of a system (``wiring``):
   transforms as ``ssc:LinearTransformation``) and loaded with ``CosimExecution.from_ssp_file``.  Its OSP
   annotations give each component its step (the plant Ts / plant_substeps, the controller Ts: libcosim's
   decimation), so every rate works;
+* ``"package"`` (a system read from another tool's SSP package, interop/ssp_system.py): that package as
+  libcosim reads it itself (its connections, bindings, steps), the values given on top of it (``--set``,
+  system.toml [values]) as initial values; what libcosim cannot take from us (other links, steps) is
+  refused (``package_refusal``);
 * ``"manual"``: ``add_local_slave``, ``connect_real_variables`` and the ``*_initial_value`` calls.
   libcosimc 0.11 has no per-FMU step size in its C API, so this wiring runs systems whose components all
   step alike, and identity connections only.
@@ -51,7 +55,7 @@ from scara_cosim.interop.libcosim_package import check_package as check_package
 from scara_cosim.system import ours
 from scara_cosim.system.model import System
 
-WIRINGS = ("ssp", "manual")
+WIRINGS = ("ssp", "manual", "package")
 # Plant steps per libcosim call between reads of the observer.  Measured on thesis-fig13
 # (2000 steps): 1 -> +37 % wall time, 8 -> +6 %, 64 and 1024 -> +1 % against one call.
 # The sink sees the rows (and can stop a diverging run) only after the call, and a diverging
@@ -135,18 +139,21 @@ def _variables(execution: Any, index: int) -> Dict[str, int]:
     return {v.name.decode(): int(v.reference) for v in execution.slave_variables(index)}
 
 
-def open_ssp(path: Path, names: Optional[List[str]] = None) -> Execution:
+def open_ssp(path: Path, names: Optional[List[str]] = None, step: Optional[int] = None) -> Execution:
     """A libcosim execution of an SSP package (its parameter values checked first: ``check_package``);
-    ``names``: the components to find (default: plant and controller, and a disturbance if it has one)."""
+    ``names``: the components to find (default: plant and controller, and a disturbance if it has one);
+    ``step``: the base step [ns] for a package that names no osp:FixedStepAlgorithm."""
     _require()
     from libcosimpy.CosimExecution import CosimExecution
 
     path = Path(path)
-    if not path.is_file():
+    if not path.exists():
         raise UserError(f"SSP package {path} does not exist")
-    check_package(path)
+    if path.is_file() and path.suffix.lower() == ".ssp":
+        check_package(path)
     try:
-        execution = CosimExecution.from_ssp_file(str(path))
+        execution = (CosimExecution.from_ssp_file(str(path)) if step is None else
+                     CosimExecution.from_ssp_file(str(path), step_size=int(step)))
     except AssertionError:
         raise UserError(f"libcosim cannot load the SSP package {path}: {_last_error()}") from None
     slaves, variables = {}, {}
@@ -212,6 +219,40 @@ def wire_by_hand(system: System) -> Execution:
                 continue
             if not ok:
                 raise RuntimeError(f"libcosim: cannot set {c.name}.{name} = {value!r}: {_last_error()}")
+    return ex
+
+
+def package_refusal(system: System) -> Optional[str]:
+    """Why libcosim cannot run a system read from a package as we read it (None: it can)."""
+    run = system.source
+    o = run.options
+    if o.connections or o.steps or o.sample_period is not None or o.sample_period_parameter is not None:
+        return (f"{system.name}: --engine libcosim runs the package as libcosim reads it; the connections and steps "
+                f"given on top of it ({o.file or '--set'}) are ours only: run it with --engine fmpy")
+    if any("." in c.name for c in system.components):
+        return (f"{system.name}: libcosim 0.11 reads no nested system (its components need a source): run it "
+                f"with --engine fmpy")
+    return None
+
+
+def from_package(system: System) -> Execution:
+    """The libcosim execution of the package a system was read from, with the values given on top of it."""
+    run = system.source
+    why = package_refusal(system)
+    if why:
+        raise UserError(why)
+    ex = open_ssp(Path(run.path), [c.name for c in system.components], run.libcosim_step())
+    execution = ex.execution
+    for comp, values in run.options.values.items():
+        c = system.component(comp)
+        for name, value in values.items():
+            var, i = c.info.variables[name], ex.slaves[comp]
+            vr = ex.variables[comp][name]
+            ok = (execution.real_initial_value(i, vr, float(value)) if var.type == "Real" else
+                  execution.integer_initial_value(i, vr, int(value)) if var.type in ("Integer", "Enumeration") else
+                  execution.boolean_initial_value(i, vr, bool(value)) if var.type == "Boolean" else True)
+            if not ok:
+                raise RuntimeError(f"libcosim: cannot set {comp}.{name} = {value!r}: {_last_error()}")
     return ex
 
 
@@ -363,7 +404,7 @@ def as_run(system: System, echo: Callable[[str], None]) -> System:
              f"communication point; the run is the scenario with experiment.plant_substeps = {M} "
              f"(recorded in scenario.toml)")
     out = as_jacobi(fixed)
-    if out.source is not None and not isinstance(out.source, System):
+    if out.source is not None and hasattr(out.source, "experiment"):         # a Scenario (not a package's run)
         out = dataclasses.replace(out, source=as_jacobi(out.source))
     return out
 
@@ -380,6 +421,10 @@ def check(system: System) -> None:
     that is not FMI 2.0, an Enumeration parameter set away from its start value (see ``enumerations``)."""
     _require()
     ssp.timing(system)
+    if hasattr(system.source, "libcosim_step"):
+        why = package_refusal(system)
+        if why:
+            raise UserError(why)
     for c in system.components:
         problem = ssp.fmi2_problem(c.info.path, c.info.fmi_version, c.info.model_name, "libcosim 0.11")
         if problem:              # the refusal of LibcosimMaster (ssp.require_fmi2), before anything is opened
@@ -406,7 +451,7 @@ class LibcosimMaster:
         self.files = {c.name: open_file(c) for c in system.components}
         for f in self.files.values():
             ssp.require_fmi2(f, "libcosim 0.11")
-        self.wiring = wiring
+        self.wiring = "package" if wiring == "ssp" and hasattr(system.source, "libcosim_step") else wiring
         self.echo = echo if echo is not None else (lambda line: print(line, file=sys.stderr))
         set_log_level(log_level)
 
@@ -419,6 +464,8 @@ class LibcosimMaster:
         """The libcosim execution of ``system`` (its SSP package written into ``workdir``)."""
         if self.wiring == "manual":
             return wire_by_hand(system)
+        if self.wiring == "package":
+            return from_package(system)
         package = ssp.export(system, Path(workdir) / f"{system.name}.ssp", omit=enumerations(system))
         return open_ssp(package, [c.name for c in system.components])
 

@@ -66,6 +66,30 @@ class Bindings:
     fmu_units: Dict[str, Unit]
     levels: Dict[Tuple[str, str], int]
     elements: Dict[str, Dict[str, str]]
+    unmatched: Dict[Tuple[str, str], List[str]]         # (member, system) -> names of a binding that match nothing
+    unmatched_hint: Dict[Tuple[str, str], str]
+    undeclared: Dict[str, str]                            # unit -> where it was first met
+
+    def convert(self, src: Optional[str], dst: Optional[str], table: Dict[str, Unit], what: str) -> Tuple[float, float]:
+        """ssp_units.conversion, but a unit declared nowhere (many tools write units they do not declare) is
+        taken as the other one, said once in a warning; units whose base units differ are still refused."""
+        missing = [u for u in (src, dst) if u and u not in table]
+        if src and dst and src != dst and missing:
+            self.undeclared.setdefault(missing[0], what)
+            return 1.0, 0.0
+        return ssp_units.conversion(src, dst, table, what)
+
+    def unmatched_warnings(self) -> List[str]:
+        """One warning per parameter set whose system-level names match nothing of the system."""
+        out = []
+        for (entry, where), names in self.unmatched.items():
+            shown = ", ".join(repr(n) for n in names[:3]) + (f" and {len(names) - 3} more" if len(names) > 3 else "")
+            out.append(f"{self.src.name}: {entry}: {len(names)} parameter(s) bound on {where} name "
+                       f"{self.unmatched_hint[(entry, where)]}, not applied: {shown}")
+        for unit, what in self.undeclared.items():
+            out.append(f"{what}: unit {unit!r} is declared nowhere (ssd:Units, ssv:Units, the FMUs' UnitDefinitions): "
+                       f"its values are taken as they are (no conversion)")
+        return out
 
     def fail(self, member: str, text: str) -> UserError:
         return UserError(f"{self.src.name}: {member}: {text}")
@@ -137,12 +161,14 @@ class Bindings:
                 self.sysvalues[(owner, name)] = self.value(entry, label, typed, tr, conn, units)
                 return
             hit = max((e for e in elements if name.startswith(e + ".")), key=len, default=None)
-            if hit is None:
+            if hit is None:             # a shared parameter set may hold more than this system has: said, not applied
                 where = f"system {owner}" if owner else "the top system"
                 conns = [k[1] for k in self.sysconn if k[0] == owner]
-                raise self.fail(entry, f"{label} of {where} names neither one of its connectors "
-                                       f"({', '.join(conns) or 'none'}) nor ELEMENT.NAME of one of its elements "
-                                       f"({', '.join(elements) or 'none'})")
+                self.unmatched.setdefault((entry, where), []).append(name)
+                self.unmatched_hint[(entry, where)] = (f"neither one of its connectors ({', '.join(conns) or 'none'}) "
+                                                       f"nor ELEMENT.NAME of one of its elements "
+                                                       f"({', '.join(elements) or 'none'})")
+                return
             full = f"{owner}.{hit}" if owner else hit
             rest = name[len(hit) + 1:]
             if elements[hit] == "system":
@@ -187,7 +213,7 @@ class Bindings:
         if tr is not None:
             x = apply(tr, x, conn.items)
         elif kind == "Real" and conn.type == "Real":
-            f, o = ssp_units.conversion(typed.get("unit"), conn.unit, {**self.fmu_units, **units},
+            f, o = self.convert(typed.get("unit"), conn.unit, {**self.fmu_units, **units},
                                         f"{self.src.name}: {entry}: {label}")
             x = f * x + o if (f, o) != (1.0, 0.0) else x
         if kind == "Enumeration" and conn.type in ("Enumeration", "Integer") and isinstance(x, str):

@@ -101,6 +101,7 @@ class Flat:
     algorithm: Optional[str]           # this project's own master annotation (our export), else None
     osp: bool                          # the package names libcosim's fixed-step algorithm
     notes: List[str] = field(default_factory=list)
+    warnings: List[str] = field(default_factory=list)
 
 
 class _Reader(Bindings):
@@ -114,6 +115,9 @@ class _Reader(Bindings):
         self.fmu_units: Dict[str, Unit] = {}
         self.levels: Dict[Tuple[str, str], int] = {}           # (component, variable) -> depth of its binding
         self.elements: Dict[str, Dict[str, str]] = {}          # system path -> its elements' kinds
+        self.unmatched: Dict[Tuple[str, str], List[str]] = {}
+        self.unmatched_hint: Dict[Tuple[str, str], str] = {}
+        self.undeclared: Dict[str, str] = {}
         self.visiting: List[str] = []
 
     def fail(self, member: str, text: str) -> UserError:
@@ -258,7 +262,7 @@ class _Reader(Bindings):
     def connection(self, member: str, c: Any, path: str, elements: Dict[str, str]) -> None:
         ends = []
         for side in ("start", "end"):
-            elem, conn = c.get(f"{side}Element"), c.get(f"{side}Connector")
+            elem, conn = c.get(f"{side}Element") or None, c.get(f"{side}Connector")   # "": the system itself
             if elem is not None and elem not in elements:
                 raise self.fail(member, f"connection {c.get('startElement') or ''}.{c.get('startConnector')} -> "
                                         f"{c.get('endElement') or ''}.{c.get('endConnector')}: no element {elem!r} "
@@ -324,7 +328,7 @@ class _Reader(Bindings):
         elif tr is not None:
             table = _table(tr, a.items, conn.items)
         elif a.type == "Real" and conn.type == "Real" and not suppress:
-            fo = ssp_units.conversion(a.unit, conn.unit, {**self.fmu_units, **self.units},
+            fo = self.convert(a.unit, conn.unit, {**self.fmu_units, **self.units},
                                       f"{self.src.name}: {member}: {text}")
         if not a.system:
             if a.kind not in ("output", "inout"):
@@ -408,4 +412,4 @@ def read(src: Source) -> Flat:
     own = root.find(f".//{{{MASTER_NS}}}Master")
     return Flat(src, version, root.get("name") or "", system.get("name") or "", r.comps, hops, open_inputs,
                 start, None if stop is None else float(stop), base, _oms_step(root),
-                None if own is None else str(own.get("algorithm")), osp)
+                None if own is None else str(own.get("algorithm")), osp, warnings=r.unmatched_warnings())

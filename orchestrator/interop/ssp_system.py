@@ -54,10 +54,18 @@ class PackageRun:
     name: str
     kind: str
     members: Dict[str, str] = field(default_factory=dict)      # component -> its FMU in the package
+    base_step: Optional[float] = None                           # osp:FixedStepAlgorithm baseStepSize [s]
 
     def to_toml(self) -> str:
         """A system file that runs the same system again (``scara-cosim run scenario.toml``)."""
         return ssp_options.to_toml(self.path, self.options)
+
+    def libcosim_step(self) -> Optional[int]:
+        """The base step [ns] libcosim needs for this package: None when it names its own
+        (osp:FixedStepAlgorithm), else the shortest of the components' steps."""
+        if self.base_step is not None:
+            return None
+        return int(round(min(h for h, _ in self.steps.values()) * 1e9))
 
     def summary_keys(self) -> Dict[str, Any]:
         return {"package": {"path": str(self.path), "ssp_version": self.version, "read_as": self.kind,
@@ -205,7 +213,7 @@ def _system(flat: ssp_flat.Flat, opts: ssp_options.Options, files: Dict[str, Pat
             info = foreign.describe(files[c.member], c.name)
         except UserError as exc:            # named by its member, never by the cache's path
             text = str(exc).replace(f"{c.name} FMU {files[c.member]} ", "")
-            raise UserError(f"{flat.source.name}: component {c.name} ({c.member}): "
+            raise UserError(f"{flat.source.name}: component {c.name} ({c.member}) "
                             f"{text.replace(str(files[c.member]), c.member)}") from None
         values = dict(c.values)
         for var, value in opts.values.get(c.name, {}).items():
@@ -253,11 +261,11 @@ def _system(flat: ssp_flat.Flat, opts: ssp_options.Options, files: Dict[str, Pat
         shown = ", ".join(f"{a}.{b}" for a, b in flat.open_inputs[:6])
         more = f" and {len(flat.open_inputs) - 6} more" if len(flat.open_inputs) > 6 else ""
         notes.append(f"inputs nothing drives keep their start values: {shown}{more}")
-    run = PackageRun(path, opts, steps, flat.version, flat.name, flat.source.kind, members)
+    run = PackageRun(path, opts, steps, flat.version, flat.name, flat.source.kind, members, flat.base_step)
     name = re.sub(r"[^A-Za-z0-9_.-]", "-", flat.name or flat.system or path.stem).strip(".-") or "ssp"
     del name_of
     return System(name, tuple(comps), links, P, float(round(n) * P), algorithm, order, init, columns, outcome,
-                  source or "the components' steps", "loop", list(opts.warnings), notes, run)
+                  source or "the components' steps", "loop", list(flat.warnings) + list(opts.warnings), notes, run)
 
 
 def _quote(name: str) -> str:

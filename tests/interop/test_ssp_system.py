@@ -360,18 +360,23 @@ def test_a_bad_package_is_one_line(edit, message, tmp_path):
 
 
 def test_a_system_level_binding_names_the_system_and_its_connectors(tmp_path):
+    """A system-level name that matches nothing of the system is said (a shared parameter set may hold more
+    than the system has: OMSimulator's embrace package), naming the system, its connectors and elements."""
     fmu = P.paper_fmu(tmp_path / "c.fmu", "C", [("y", "output", "Real", 0.0), ("k", "parameter", "Real", 1.0)])
     s = {"name": "s", "connectors": [("gain", "parameter", "Real", None)],
-         "bindings": [P.binding({"gian": 2.0})],
+         "bindings": [P.binding({"gian": 2.0, "c.k": 3.0})],
          "elements": [{"component": "c", "source": "c.fmu"}]}
     path = P.write(tmp_path / "b.ssp", P.ssd(s, stop=0.1, base_step=0.01), {"c.fmu": fmu})
+    system = ssp_system.load(path)
+    assert system.warnings == [f"{path}: SystemStructure.ssd: 1 parameter(s) bound on the top system name neither "
+                               f"one of its connectors (gain) nor ELEMENT.NAME of one of its elements (c), not "
+                               f"applied: 'gian'"]
+    assert system.component("c").values == {"k": 3.0}
+    bad = dict(s, bindings=[P.binding({"c.kk": 3.0})])
     with pytest.raises(UserError) as err:
-        ssp_system.load(path)
-    assert str(err.value) == (f"{path}: SystemStructure.ssd: parameter binding 'gian' of the top system names "
-                              f"neither one of its connectors (gain) nor ELEMENT.NAME of one of its elements (c)")
-    ok = dict(s, bindings=[P.binding({"c.k": 3.0, "gain": 2.0})])
-    good = ssp_system.load(P.write(tmp_path / "g.ssp", P.ssd(ok, stop=0.1, base_step=0.01), {"c.fmu": fmu}))
-    assert good.component("c").values == {"k": 3.0}
+        ssp_system.load(P.write(tmp_path / "g.ssp", P.ssd(bad, stop=0.1, base_step=0.01), {"c.fmu": fmu}))
+    assert str(err.value).endswith("SystemStructure.ssd: parameter binding 'c.kk': component c's FMU C has no "
+                                   "variable 'kk'")
 
 
 def test_the_cache_is_bounded_and_cleaned(tmp_path, cache, capsys):

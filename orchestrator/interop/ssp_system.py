@@ -310,18 +310,17 @@ def _links(flat: ssp_flat.Flat, opts: ssp_options.Options,
 
 
 def _init_order(comps: List[Component], links: Tuple[Link, ...]) -> Tuple[str, ...]:
-    """Initialisation (and step) order: a component after those it feeds, so that it takes no input at its
-    initialisation from a component that is not initialised yet; the inputs start from their start values and
-    the first exchange sets them (what libcosim's initialisation amounts to with FMUs whose outputs are known
-    only after exitInitializationMode).  In a loop the one with the fewest connected inputs first (a plant
-    before its controller), then the declared order."""
+    """Initialisation (and step) order: a component after those that feed it, so that their initial outputs
+    reach it during its initialisation (as libcosim's initialisation passes them on); in a loop the one with
+    the fewest connected inputs first (a plant before its controller: the controller then starts from the
+    plant's initial outputs, as in libcosim), then the declared order."""
     names = [c.name for c in comps]
-    feeds = {n: {k.dst for k in links if k.src == n and k.dst != n} for n in names}
+    need = {n: {k.src for k in links if k.dst == n and k.src != n} for n in names}
     inputs = {n: len({k.dst_var for k in links if k.dst == n}) for n in names}
     out: List[str] = []
     left = list(names)
     while left:
-        ready = [n for n in left if not (feeds[n] - set(out))] or sorted(left, key=lambda n: inputs[n])[:1]
+        ready = [n for n in left if not (need[n] - set(out))] or sorted(left, key=lambda n: inputs[n])[:1]
         out.append(ready[0])
         left.remove(ready[0])
     return tuple(out)

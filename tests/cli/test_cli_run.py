@@ -150,7 +150,8 @@ def test_fmu_failure_exit_1(tmp_path, fmu_dir, capsys):
                                "--set", "experiment.stop_time=1", "--out", out, "--fmus", fmu_dir)
     assert code == 1
     assert "Traceback" not in stderr
-    assert "scara-cosim run: thesis-fig13: the co-simulation failed: stepping failed at t = 0 s" in stderr
+    assert ("scara-cosim run: thesis-fig13: the co-simulation failed: plant fmi2DoStep failed at t = 0 s (discard): "
+            "[plant ERROR] plant: step from t = 0.0 s to 0.01 s failed: step size underflow") in stderr
     assert f"partial results (not complete) in {out}/" in stderr
     assert stdout == ""
     s = _assert_partial(out)
@@ -167,7 +168,7 @@ def test_fmu_failure_mid_run_exit_1_with_figures_of_what_ran(tmp_path, fmu_dir, 
                           "--set", "plant.integrator=1", "--quiet", "--out", out, "--fmus", fmu_dir)
     assert code == 1
     assert "Traceback" not in stderr
-    assert "the co-simulation failed: stepping failed at t = 5.4 s" in stderr and "[plant ERROR]" in stderr
+    assert "the co-simulation failed: plant fmi2DoStep failed at t = 5.4 s (discard): [plant ERROR]" in stderr
     s = _assert_partial(out)
     assert s["t_end"] == pytest.approx(5.4)
     assert_figures(out)

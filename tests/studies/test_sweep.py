@@ -27,6 +27,7 @@ import orch_helpers as H
 from scara_cosim import cli
 from scara_cosim.analysis import linear
 from scara_cosim.cosim import setups
+from scara_cosim.fmutools.fmu_files import default_paths
 from scara_cosim.studies import grid, sweep, sweep_map
 from scara_cosim.system import scenario
 
@@ -450,7 +451,7 @@ def test_cell_that_kills_every_worker_is_failed_and_the_sweep_goes_on(fmu_dir, m
     monkeypatch.setattr(sweep, "_test_kill_hook", lambda cid: os._exit(17) if cid == victim else None)
     axes = [grid.parse_grid("controller.Ts=0.01:0.05:6")]
     base = sweep._jsonable(H.load(stop_time=1.0).as_dict())
-    paths = H.default_paths(fmu_dir)
+    paths = default_paths(fmu_dir)
     got: List[Dict] = []
     sweep.run_local(base, grid.make_cells(axes), (str(paths["ScaraPlant"]), str(paths["DsmcController"])),
                     2, got.append)

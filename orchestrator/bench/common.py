@@ -105,13 +105,14 @@ def n_samples(sc) -> int:
 
 
 class Recorder:
-    """A master sink that keeps every row (time, plant outputs, controller outputs)."""
+    """A master sink that keeps every row: time, then the system's columns (for our arm: the plant's,
+    the controller's and the disturbance's outputs, system.arm.COLUMNS)."""
 
     def __init__(self):
         self.rows: List[tuple] = []
 
-    def __call__(self, t, y, u) -> bool:
-        self.rows.append((t,) + tuple(y) + tuple(u))
+    def __call__(self, t, row) -> bool:
+        self.rows.append((t,) + tuple(row))
         return True
 
     def array(self):
@@ -121,6 +122,13 @@ class Recorder:
 
 def quiet(line: str) -> None:
     pass
+
+
+def session(cfg: Config, engine: str = "fmpy", paths: "Dict[str, Path] | None" = None):
+    """An engine session (engines.Session) on the bench's FMUs (or ``paths``), printing nothing: one
+    master whose instances are reused (reset) from run to run, as a sweep's worker has it."""
+    from scara_cosim import engines
+    return engines.Session(engine, paths=dict(cfg.paths if paths is None else paths), echo=quiet)
 
 
 def vm_rss_kb(pid: "int | str" = "self") -> int:

@@ -4,10 +4,10 @@ per-sample FMI overhead in units of it.
 A trivial FMU (one Real input u, one Real output y; do_step copies u to y; get_real and
 set_real overridden to return / store the value directly) is built with pythonfmu in a
 temporary folder at bench time, and its fmi2SetReal / fmi2DoStep / fmi2GetReal are timed
-through the functions ``cosim.master`` calls ours through (``master._checked``: fmpy's raw
+through the functions ``cosim.master`` calls ours through (``master._raw``: fmpy's raw
 ctypes functions, called with the GIL held), with preallocated arrays and the status checked.
 In the same child process, alternating round by round, the default scenario is co-simulated
-(runner.simulate, no result folder) and run in-process (cosim.direct).  Headline:
+(an engines.Session, instances reused, no result folder) and run in-process (cosim.direct).  Headline:
 (co-simulation - direct) per sample / (6 x floor per call).
 """
 from __future__ import annotations
@@ -20,7 +20,17 @@ import zipfile
 from pathlib import Path
 from typing import Any, Dict, List
 
-from scara_cosim.bench.common import TITLES, Config, alternate, default_scenario, median, n_samples, quiet, stats, table
+from scara_cosim.bench.common import (
+    TITLES,
+    Config,
+    alternate,
+    default_scenario,
+    median,
+    n_samples,
+    session,
+    stats,
+    table,
+)
 
 PROBE = '''\
 from pythonfmu import Fmi2Causality, Fmi2Slave, Real
@@ -86,7 +96,7 @@ def _as_master_calls(slave: Any, name: str) -> Any:
     ctypes function, called with the GIL held: fmutools/gil_calls.py)."""
     from scara_cosim.cosim import master
 
-    return master._checked(slave, name)
+    return master._raw(slave, name)
 
 
 class Probe:
@@ -176,15 +186,13 @@ def item_floor(cfg: Config) -> Dict[str, Any]:
     import pythonfmu  # noqa: F401  (the installed one before any FMU is loaded: see fmu_files.open_fmu)
 
     from scara_cosim.bench.items.overhead import fmu_call_split
-    from scara_cosim.cosim import direct, runner
-    from scara_cosim.cosim.master import Master
+    from scara_cosim.cosim import direct
 
     n_calls = cfg.pick(20000, 2000)
     repeats = cfg.pick(7, 2)
     stop = cfg.pick(20.0, 2.0)
     sc = default_scenario([f"experiment.stop_time={stop!r}"])
     n = n_samples(sc)
-    paths = cfg.paths
     widths = (1, 2, 4, 8, 11)
     with tempfile.TemporaryDirectory(prefix="scara-bench-floor-") as tmpname:
         tmp = Path(tmpname)
@@ -192,7 +200,7 @@ def item_floor(cfg: Config) -> Dict[str, Any]:
         per_call: Dict[str, Dict[str, List[float]]] = {v: {} for v in CLASS if v != "wide"}
         per_width: Dict[int, Dict[str, List[float]]] = {w: {"get": [], "set": []} for w in widths}
         try:
-            with Master(paths["ScaraPlant"], paths["DsmcController"], echo=quiet) as master:
+            with session(cfg) as master:
                 def floor_round(variant):
                     def go():
                         t0 = time.perf_counter()
@@ -210,7 +218,7 @@ def item_floor(cfg: Config) -> Dict[str, Any]:
 
                 def cosim():
                     t0 = time.perf_counter()
-                    s = runner.simulate(sc, None, master)
+                    s = master.simulate(sc, None)
                     wall = time.perf_counter() - t0
                     if not s["complete"]:
                         raise RuntimeError(f"co-simulation did not complete: {s['message']}")
@@ -265,7 +273,7 @@ def item_floor(cfg: Config) -> Dict[str, Any]:
                   ["call", "calls", "us per call", "/ floor"], ours),
         ],
         "notes": [f"overhead = co-simulation {1e6 * cos / n:.1f} - direct {1e6 * dire / n:.1f} = "
-                  f"{1e6 * overhead:.1f} us per sample (runner.simulate without a result folder, reused "
-                  f"instances; cosim.direct), measured side by side with the floor in this process; "
+                  f"{1e6 * overhead:.1f} us per sample (an engines.Session without a result folder, "
+                  f"reused instances; cosim.direct), measured side by side with the floor in this process; "
                   f"6 calls per sample at the floor = {6e6 * floor_call:.1f} us."],
     }

@@ -21,8 +21,8 @@ from scara_cosim.bench.common import (
     default_scenario,
     median,
     n_samples,
-    quiet,
     say,
+    session,
     stats,
     table,
     vm_rss_kb,
@@ -34,11 +34,8 @@ def growth_child(Ts: float, stop: float, fmu_dir: Path, folder: Path, out: Path)
     import resource
 
     from scara_cosim.cosim import runner
-    from scara_cosim.cosim.master import Master
-    from scara_cosim.fmutools.fmu_files import default_paths
 
     sc = default_scenario([f"controller.Ts={Ts!r}", f"experiment.stop_time={stop!r}"])
-    paths = default_paths(fmu_dir)
     marks: List[Tuple[float, float, float]] = []      # (simulated t, wall, CPU) about 200 times per run
 
     class _Marks:                                      # stands in for runner's tqdm bar
@@ -54,10 +51,12 @@ def growth_child(Ts: float, stop: float, fmu_dir: Path, folder: Path, out: Path)
     hook = hasattr(runner, "_progress")
     if hook:
         runner._progress = lambda stop, name: _Marks()
-    with Master(paths["ScaraPlant"], paths["DsmcController"], echo=quiet) as master:
+    with session(Config(False, fmu_dir)) as master:
+        system = master.prepare(sc)
+        master._open(system)                           # instantiated before the RSS is read, as the sweep's probe
         rss0 = vm_rss_kb()
         c0, t0 = time.process_time(), time.perf_counter()
-        s = runner.simulate(sc, folder, master, progress_bar=hook)
+        s = master.simulate(system, folder, progress_bar=hook, prepared=True)
         wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     tenths = None
     if len(marks) >= 20:
@@ -166,7 +165,7 @@ def item_growth(cfg: Config) -> Dict[str, Any]:
                      "linear": lin, "flat": flat},
         "data": {"runs": summary, "verdicts": verdicts, "repeats": repeats},
         "tables": [table("each run in a child process (default scenario, result folder written and deleted); "
-                          "wall = runner.simulate; peak RSS = the child's ru_maxrss (os.wait4); "
+                          "wall = session.simulate; peak RSS = the child's ru_maxrss (os.wait4); "
                           "RSS before = VmRSS after imports and instantiation",
                           ["Ts s", "stop s", "samples", "runs", "wall s (median)", "wall us/sample",
                            "CPU s (median)", "CPU us/sample", "first tenth", "last tenth", "deriv evals/sample",

@@ -17,6 +17,7 @@ from scara_cosim.bench.common import (
     median,
     n_samples,
     quiet,
+    session,
     stats,
     table,
 )
@@ -38,21 +39,23 @@ def item_libcosim(cfg: Config) -> Dict[str, Any]:
     stop = cfg.pick(20.0, 2.0)
     repeats = cfg.pick(5, 2)
     sc = default_scenario([f"experiment.stop_time={stop!r}", "controller.computation_delay=true"])
-    lsc = le.as_jacobi(sc)
     n = n_samples(sc)
-    paths = cfg.paths
-    pf, cf = paths["ScaraPlant"], paths["DsmcController"]
+    with session(cfg) as s:                  # the systems as each engine runs them, our FMUs filled in
+        system = s.prepare(sc)
+    with session(cfg, "libcosim") as s:
+        lsys = s.prepare(sc)                 # Jacobi (what libcosim's fixed-step algorithm does)
 
     # the two masters must compute the same trajectory before anything is timed
     rec = {}
-    with Master(pf, cf, echo=quiet) as m:
+    with Master(system, echo=quiet) as m:
         r = Recorder()
-        info = m.run(sc, r)
+        info = m.run(system, r)
         assert info.completed, info.message
         rec["ours"] = r.array()
     for wiring in le.WIRINGS:
         r = Recorder()
-        info = le.LibcosimMaster(pf, cf, wiring=wiring, echo=quiet).run(lsc, r)
+        with le.LibcosimMaster(lsys, wiring=wiring, echo=quiet) as lm:
+            info = lm.run(lsys, r)
         assert info.completed, info.message
         rec[wiring] = r.array()
     diffs = {}
@@ -66,28 +69,33 @@ def item_libcosim(cfg: Config) -> Dict[str, Any]:
                 "data": {"max_abs_diff": diffs, "agree": False}, "tables": [],
                 "notes": [f"NOT TIMED: the trajectories differ (max |diff| {diffs}) - fix that first"]}
 
-    reused = Master(pf, cf, echo=quiet)
+    reused = session(cfg)
 
     def ours_fresh():
         t0 = time.perf_counter()
-        with Master(pf, cf, echo=quiet) as m:
-            s = runner.simulate(sc, None, m)
+        with session(cfg) as m:
+            s = m.simulate(sc, None)
         assert s["complete"], s["message"]
         return time.perf_counter() - t0
 
-    def libcosim(wiring):
-        def go():
-            t0 = time.perf_counter()
-            with le.LibcosimMaster(pf, cf, wiring=wiring, echo=quiet) as m:
-                s = runner.simulate(lsc, None, m)
-            assert s["complete"], s["message"]
-            return time.perf_counter() - t0
-        return go
+    def libcosim_ssp():                      # as run --engine libcosim: a session of that engine
+        t0 = time.perf_counter()
+        with session(cfg, "libcosim") as m:
+            s = m.simulate(sc, None)
+        assert s["complete"], s["message"]
+        return time.perf_counter() - t0
 
-    timing = ssp.timing(lsc)
+    def libcosim_manual():
+        t0 = time.perf_counter()
+        with le.LibcosimMaster(lsys, wiring="manual", echo=quiet) as m:
+            s = runner.simulate(lsys, None, m)
+        assert s["complete"], s["message"]
+        return time.perf_counter() - t0
+
+    timing = ssp.timing(lsys)
 
     def libcosim_bare():
-        sysm = le.wire_by_hand(pf, cf, lsc)
+        sysm = le.wire_by_hand(lsys)
         try:
             t0 = time.perf_counter()
             ok = sysm.execution.step(timing.n_steps)
@@ -101,7 +109,7 @@ def item_libcosim(cfg: Config) -> Dict[str, Any]:
 
     def ours_reused():
         t0 = time.perf_counter()
-        s = runner.simulate(sc, None, reused)
+        s = reused.simulate(sc, None)
         assert s["complete"], s["message"]
         evals.add(s["plant_derivative_evaluations"])
         return time.perf_counter() - t0
@@ -109,8 +117,8 @@ def item_libcosim(cfg: Config) -> Dict[str, Any]:
     try:
         times = alternate({"ours (fresh instances per run)": ours_fresh,
                            "ours (instances reused)": ours_reused,
-                           "libcosim (ssp, as run --engine libcosim)": libcosim("ssp"),
-                           "libcosim (manual wiring)": libcosim("manual"),
+                           "libcosim (ssp, as run --engine libcosim)": libcosim_ssp,
+                           "libcosim (manual wiring)": libcosim_manual,
                            "libcosim bare step() (no observer, no rows)": libcosim_bare}, repeats)
         inside, _calls, _wall = fmu_call_split(reused, sc)
     finally:
@@ -140,7 +148,7 @@ def item_libcosim(cfg: Config) -> Dict[str, Any]:
                            "s outside FMU code (approx.)"], rows)],
         "notes": [f"trajectories agree before timing: max |ours - libcosim| over every column and row = "
                   f"{diffs['ssp']:.2e} (ssp), {diffs['manual']:.2e} (manual wiring); bound 1e-9.",
-                  "ours fresh / libcosim: a new master from the FMU files for every run (FMUs read, "
+                  "ours fresh / libcosim: a new session (master) from the FMU files for every run (FMUs read, "
                   "instantiated, run, freed), rows into the same ResultSink, no result folder. "
                   "'bare step()' is libcosim's stepping alone, no observer and no rows: a lower bound of its cost.",
                   f"the FMU calls themselves take {in_fmu:.3f} s of a run (timers around every call of our master, "

@@ -1,6 +1,6 @@
 """Item 1, FMI overhead: the default scenario co-simulated against the same code in-process.
 
-runner.simulate with the FMUs and the master against ``cosim.direct`` (the same
+An engine session (engines.Session: our master, its instances reused) against ``cosim.direct`` (the same
 plant and law code, no FMI); where the co-simulation's time goes: timers around
 every FMU call, and a cProfile run, both separate from the timed runs.
 """
@@ -11,7 +11,17 @@ import time
 from pathlib import Path
 from typing import Any, Callable, Dict, Optional, Tuple
 
-from scara_cosim.bench.common import TITLES, Config, alternate, default_scenario, median, n_samples, quiet, stats, table
+from scara_cosim.bench.common import (
+    TITLES,
+    Config,
+    alternate,
+    default_scenario,
+    median,
+    n_samples,
+    session,
+    stats,
+    table,
+)
 
 OTHER = "other (run set-up and summary: fmpy, importlib.metadata, ...)"
 
@@ -22,7 +32,7 @@ def _categorise(filename: str, funcname: str) -> Optional[str]:
     Source files are recognised in a checkout (orchestrator/...) and installed (scara_cosim/...), and
     the FMUs' bundled copies by their names (scara_<package>_<module>_<build id>)."""
     f = filename.replace("\\", "/")
-    if f == "~" or f.startswith("<"):
+    if f == "~" or (f.startswith("<") and not f.startswith("<loop of")):
         return None
     base = f.rsplit("/", 1)[-1]
     if "pythonfmu" in f or "fmi_runtime" in f or base.startswith(("scara_plant_fmu", "scara_controller_fmu")) \
@@ -30,8 +40,8 @@ def _categorise(filename: str, funcname: str) -> Optional[str]:
         return "FMU Python shell (pythonfmu, fmu.py, fmi_runtime/shell.py)"
     if any(w in base for w in ("integrator", "dynamics", "dsmc", "signals", "runtime")):
         return "model code (integrator, dynamics, DSMC law, runtime)"
-    if f.endswith("cosim/master.py") and funcname == "call":
-        return "FMI call boundary (ctypes + pythonfmu C++ wrapper)"
+    if f.startswith("<loop of"):        # the master's loop, generated code (cosim/loop.py): ctypes calls its own time
+        return "FMI call boundary (ctypes + pythonfmu C++ wrapper) and the generated loop"
     if f.endswith("cosim/direct.py"):
         return "direct loop (cosim/direct.py)"
     if "orchestrator/" in f or "/scara_cosim/" in f or "/numpy/" in f:
@@ -86,53 +96,50 @@ def profile_breakdown(fn: Callable[[], Any]) -> Dict[str, Any]:
                       for k, v in sorted(parts.items(), key=lambda kv: -kv[1])}}
 
 
-def fmu_call_split(master, sc) -> Tuple[Dict[str, float], Dict[str, int], float]:
-    """One run of ``sc`` with a timer around every FMU call of the master's stepping loop:
-    (seconds inside each kind of call, how many calls, the run's wall time)."""
-    from scara_cosim.cosim import master as master_mod, runner
+def fmu_call_split(sess, sc) -> Tuple[Dict[str, float], Dict[str, int], float]:
+    """One run of ``sc`` through the session ``sess`` with a timer around every FMU call of the master's
+    loop (the raw calls ``cosim.master.calls_of`` hands the generated loop, each wrapped): (seconds inside
+    each kind of call, keyed "component call", e.g. "plant fmi2DoStep"; how many calls; the run's wall time)."""
+    from scara_cosim.cosim import loop as loop_mod, master as master_mod
 
     inside: Dict[str, float] = {}
     calls: Dict[str, int] = {}
-    orig = getattr(master_mod, "_checked", None)
-    if orig is None:                    # the master no longer fetches its FMU calls this way
-        return inside, calls, float("nan")
+    orig = master_mod.calls_of
+    pc = time.perf_counter
 
-    def timed_checked(slave, name):
-        raw = orig(slave, name)
-        who = "plant" if master.plant is not None and slave is master.plant.slave else "controller"
-        key = f"{who} {name}"
-        inside.setdefault(key, 0.0)
-        calls.setdefault(key, 0)
-        pc = time.perf_counter
-
+    def timed(fn, key):
         def call(*args):
             t0 = pc()
-            r = raw(*args)
-            inside[key] += pc() - t0
-            calls[key] += 1
+            r = fn(*args)
+            inside[key] = inside.get(key, 0.0) + pc() - t0
+            calls[key] = calls.get(key, 0) + 1
             return r
         return call
 
-    master_mod._checked = timed_checked
+    def timed_calls_of(inst):
+        c = orig(inst)
+        get, set_, step = (f"{inst.name} {n}" for n in c.names)
+        return loop_mod.Calls(c.handle, timed(c.get, get), timed(c.set, set_), timed(c.step, step), fmi3=c.fmi3,
+                              flags=c.flags, names=c.names)
+
+    master_mod.calls_of = timed_calls_of
     try:
         t0 = time.perf_counter()
-        s = runner.simulate(sc, None, master)
+        s = sess.simulate(sc, None)
         wall = time.perf_counter() - t0
     finally:
-        master_mod._checked = orig
+        master_mod.calls_of = orig
     assert s["complete"], s["message"]
     return inside, calls, wall
 
 
 def item_overhead(cfg: Config) -> Dict[str, Any]:
-    from scara_cosim.cosim import direct, runner
-    from scara_cosim.cosim.master import Master
+    from scara_cosim.cosim import direct
 
     stop = cfg.pick(20.0, 2.0)
     repeats = cfg.pick(7, 2)
     sc = default_scenario([f"experiment.stop_time={stop!r}"])
     n = n_samples(sc)
-    paths = cfg.paths
     plants: list = []
     make_integrator = direct.make_integrator
 
@@ -143,11 +150,10 @@ def item_overhead(cfg: Config) -> Dict[str, Any]:
     evals: Dict[str, set] = {"cosim": set(), "cosim+folder": set(), "direct": set()}
     direct.make_integrator = recording_make_integrator
     try:
-        with tempfile.TemporaryDirectory(prefix="scara-bench-") as tmp, \
-                Master(paths["ScaraPlant"], paths["DsmcController"], echo=quiet) as master:
+        with tempfile.TemporaryDirectory(prefix="scara-bench-") as tmp, session(cfg) as master:
             def cosim(folder=None, key="cosim"):
                 t0 = time.perf_counter()
-                s = runner.simulate(sc, folder, master)
+                s = master.simulate(sc, folder)
                 wall = time.perf_counter() - t0
                 if not (s["complete"] and s["stop_reason"] == "completed"):
                     raise RuntimeError(f"co-simulation did not complete: {s['message']}")
@@ -169,7 +175,7 @@ def item_overhead(cfg: Config) -> Dict[str, Any]:
             # where the time goes 1: timers around every FMU call (a separate, untimed run)
             inside, calls, instrumented = fmu_call_split(master, sc)
             # where the time goes 2: cProfile (separate, untimed)
-            prof_cosim = profile_breakdown(lambda: runner.simulate(sc, None, master))
+            prof_cosim = profile_breakdown(lambda: master.simulate(sc, None))
         prof_direct = profile_breakdown(lambda: direct.simulate_direct(sc))
     finally:
         direct.make_integrator = make_integrator
@@ -211,7 +217,8 @@ def item_overhead(cfg: Config) -> Dict[str, Any]:
             table(f"direct loop, cProfile own time by part (profiled run {prof_direct['profiled_wall_s']:.3f} s)",
                    ["part", "s", "share"], prof_d_rows),
         ],
-        "notes": [f"cosim = runner.simulate(sc, None, master), one Master reused (fmi2Reset between runs); "
+        "notes": [f"cosim = session.simulate(sc, None): one engines.Session, its master's instances reused "
+                  f"(fmi2Reset between runs); "
                   f"cosim+folder also writes the result folder ({med['cosim+folder'] / med['direct']:.2f} x direct, "
                   f"{100 * (med['cosim+folder'] / med['cosim'] - 1):+.0f} % over cosim; target <= +10 %; the CSV "
                   f"is formatted by orjson, scenario.toml and units.json reach the disk in threads during the run, "

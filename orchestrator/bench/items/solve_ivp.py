@@ -13,12 +13,11 @@ from typing import Any, Dict
 from scara_cosim.bench.common import (
     TITLES,
     Config,
-    Recorder,
     alternate,
     default_scenario,
     median,
     n_samples,
-    quiet,
+    session,
     stats,
     table,
 )
@@ -84,14 +83,14 @@ def item_solve_ivp(cfg: Config) -> Dict[str, Any]:
     import numpy as np
 
     from scara_cosim.cosim import runner
-    from scara_cosim.cosim.master import Master
+    from scara_cosim.cosim.columns import ColumnStore
+    from scara_cosim.system.arm import COLUMNS
 
     stop = cfg.pick(20.0, 2.0)
     repeats = cfg.pick(5, 1)
     sc = default_scenario([f"experiment.stop_time={stop!r}"])
     n = n_samples(sc)
     m = sc.experiment["plant_substeps"]
-    paths = cfg.paths
 
     t0 = time.perf_counter()
     ref, ref_nfev = solve_ivp_loop(sc, REF[0], REF[1], REF[2])
@@ -100,12 +99,12 @@ def item_solve_ivp(cfg: Config) -> Dict[str, Any]:
     check, _ = solve_ivp_loop(sc, "DOP853", 1e-13, 1e-15, max_step=sc.Ts / 4)
     ref_err = float(np.max(np.abs(check[:, :2] - ref[:, :2])))
 
-    master = Master(paths["ScaraPlant"], paths["DsmcController"], echo=quiet)
+    master = session(cfg)
     try:
-        r = Recorder()
-        info = master.run(sc, r)
-        assert info.completed, info.message
-        ours_q = r.array()[::m, 1:3]                # rows at t_k
+        store = ColumnStore(COLUMNS, runner.rows(master.prepare(sc)))
+        s = master.simulate(sc, None, store=store)
+        assert s["complete"], s["message"]
+        ours_q = store.table()[::m, 1:3]            # rows at t_k: q1, q2
         ours_err = float(np.max(np.abs(ours_q - ref[:, :2])))
 
         scan = []
@@ -126,7 +125,7 @@ def item_solve_ivp(cfg: Config) -> Dict[str, Any]:
 
         def ours():
             t0 = time.perf_counter()
-            s = runner.simulate(sc, None, master)
+            s = master.simulate(sc, None)
             assert s["complete"], s["message"]
             return time.perf_counter() - t0
 

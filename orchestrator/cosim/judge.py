@@ -129,7 +129,10 @@ class Tracking(Judge):
         (i1, a1, b1), (i2, a2, b2) = self.angles
         if not (abs(a1 * row[i1] + b1) < classify.Q_BOUND and abs(a2 * row[i2] + b2) < classify.Q_BOUND):
             return True
-        return not all(math.isfinite(a * row[i] + b) for i, a, b in self.taus)
+        for i, a, b in self.taus:         # a loop, not all(generator): called for every row
+            if not math.isfinite(a * row[i] + b):
+                return True
+        return False
 
     def update(self, block: np.ndarray) -> None:
         n = len(block)

@@ -11,12 +11,16 @@ from __future__ import annotations
 import sys
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable, Dict, List, Sequence
+from typing import TYPE_CHECKING, Any, Callable, Dict, List, Sequence
 
-ITEMS = ("overhead", "floor", "libcosim", "solve_ivp", "growth", "sweep", "startup", "refine")
+if TYPE_CHECKING:
+    from scara_cosim.engines import Session
+
+ITEMS = ("overhead", "floor", "foreign", "libcosim", "solve_ivp", "growth", "sweep", "startup", "refine")
 TITLES = {
     "overhead": "FMI overhead (co-simulation / direct in-process loop)",
     "floor": "FMI overhead in units of pythonfmu's floor (a trivial FMU's call)",
+    "foreign": "Another tool's controller in the loop (native C PD / ours, per sample)",
     "libcosim": "Peer master (libcosim / ours, same FMUs and step)",
     "solve_ivp": "Hand-written solve_ivp loop / ours, at equal accuracy",
     "growth": "Cost growth with run length (time per sample, peak RSS)",
@@ -124,11 +128,11 @@ def quiet(line: str) -> None:
     pass
 
 
-def session(cfg: Config, engine: str = "fmpy", paths: "Dict[str, Path] | None" = None):
-    """An engine session (engines.Session) on the bench's FMUs (or ``paths``), printing nothing: one
-    master whose instances are reused (reset) from run to run, as a sweep's worker has it."""
+def session(cfg: Config, engine: str = "fmpy") -> "Session":
+    """An engine session (engines.Session) on the bench's FMUs, printing nothing: one master whose
+    instances are reused (reset) from run to run, as a sweep's worker has it."""
     from scara_cosim import engines
-    return engines.Session(engine, paths=dict(cfg.paths if paths is None else paths), echo=quiet)
+    return engines.Session(engine, paths=cfg.paths, echo=quiet)
 
 
 def vm_rss_kb(pid: "int | str" = "self") -> int:

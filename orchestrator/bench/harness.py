@@ -1,12 +1,14 @@
-"""Benchmarks (``scara-cosim bench``): six ratios measured in one run, one table.
+"""Benchmarks (``scara-cosim bench``): nine ratios measured in one run, one table.
 
 1. overhead   FMI overhead (items/overhead.py)
-2. libcosim   a peer master (items/libcosim.py)
-3. solve_ivp  a hand-written solve_ivp loop (items/solve_ivp.py)
-4. growth     cost growth with the run's length (items/growth.py)
-5. sweep      sweep throughput (items/sweep.py)
-6. startup    start-up (items/startup.py)
-7. refine     refined maps against brute force (items/refine.py)
+2. floor      that overhead in units of a trivial FMU's call (items/floor.py)
+3. foreign    another tool's controller in the loop against ours, per sample (items/foreign.py)
+4. libcosim   a peer master (items/libcosim.py)
+5. solve_ivp  a hand-written solve_ivp loop (items/solve_ivp.py)
+6. growth     cost growth with the run's length (items/growth.py)
+7. sweep      sweep throughput (items/sweep.py)
+8. startup    start-up (items/startup.py)
+9. refine     refined maps against brute force (items/refine.py)
 
 This module runs them: every item in its own child process (``python -m
 scara_cosim.bench --item NAME``: a fresh interpreter, nothing left over from the
@@ -28,12 +30,13 @@ from pathlib import Path
 from typing import IO, Any, Callable, Dict, List, Optional, Sequence, cast
 
 from scara_cosim.bench.common import ITEMS, TITLES, Config, json_default, say
-from scara_cosim.bench.items import floor, growth, libcosim, overhead, refine, solve_ivp, startup, sweep
+from scara_cosim.bench.items import floor, foreign, growth, libcosim, overhead, refine, solve_ivp, startup, sweep
 from scara_cosim.bench.report import value_text
 from scara_cosim.fmutools import locations
 
 ITEM_FUNCS: Dict[str, Callable[[Config], Dict[str, Any]]] = {
-    "overhead": overhead.item_overhead, "floor": floor.item_floor, "libcosim": libcosim.item_libcosim,
+    "overhead": overhead.item_overhead, "floor": floor.item_floor, "foreign": foreign.item_foreign,
+    "libcosim": libcosim.item_libcosim,
     "solve_ivp": solve_ivp.item_solve_ivp,
     "growth": growth.item_growth, "sweep": sweep.item_sweep, "startup": startup.item_startup,
     "refine": refine.item_refine}

@@ -9,21 +9,25 @@ from pathlib import Path
 from scara_cosim.cli.options import add_fmus_argument
 from scara_cosim.errors import UserError
 
-ITEMS = ("overhead", "floor", "libcosim", "solve_ivp", "growth", "sweep", "startup", "refine")   # = harness.ITEMS
+ITEMS = ("overhead", "floor", "foreign", "libcosim", "solve_ivp", "growth", "sweep", "startup",
+         "refine")   # = harness.ITEMS
 
 HELP = """\
-Measure, in one run, eight ratios and print them as one table (then the details):
+Measure, in one run, nine ratios and print them as one table (then the details):
 
   1 overhead   the default scenario co-simulated / the same code in-process (target <= 1.05),
                and where the co-simulation's time goes (FMU calls vs the master's Python)
   2 floor      that overhead per sample / (6 x the cost of one call into a trivial pythonfmu
                FMU, built at bench time), and each of our calls against it (target <= 1.5)
-  3 libcosim   libcosim / our master on the same FMUs and step (target >= 3)
-  4 solve_ivp  a hand-written solve_ivp sampled-data loop / ours at equal accuracy (target >= 5)
-  5 growth     time per sample and peak RSS at 20, 200, 2000 s (Ts = 0.01) and 20, 200 s (Ts = 1 ms)
-  6 sweep      cells/s: 1 vs 2 workers, instance reuse vs re-instantiation; the big map (1,600 cells)
-  7 startup    scara-cosim --help and a 1 s run as subprocesses, import-time breakdown
-  8 refine     sweep --refine: the three setups' 160 x 160 maps against brute force (cached in the
+  3 foreign    the default scenario with another tool's controller (a native C PD compiled at
+               bench time with gcc) / with ours, wall time per controller sample (target <= 1.15);
+               our controller given by path; each loop in units of its FMI calls at the floor
+  4 libcosim   libcosim / our master on the same FMUs and step (target >= 3)
+  5 solve_ivp  a hand-written solve_ivp sampled-data loop / ours at equal accuracy (target >= 5)
+  6 growth     time per sample and peak RSS at 20, 200, 2000 s (Ts = 0.01) and 20, 200 s (Ts = 1 ms)
+  7 sweep      cells/s: 1 vs 2 workers, instance reuse vs re-instantiation; the big map (1,600 cells)
+  8 startup    scara-cosim --help and a 1 s run as subprocesses, import-time breakdown
+  9 refine     sweep --refine: the three setups' 160 x 160 maps against brute force (cached in the
                user cache, computed once: minutes), cells run, wall; 40 x 40; cells run vs N
 
 Contenders are timed side by side, alternating, after a warm-up round; medians

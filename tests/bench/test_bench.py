@@ -78,6 +78,34 @@ def test_floor_item_reports_the_floor_and_the_ratio(result):
     assert set(d["per_value_us"]) == {"1", "2", "4", "8", "11"}
 
 
+def test_foreign_item_times_the_three_loops_side_by_side(result):
+    it = next(i for i in result["items"] if i["item"] == "foreign")
+    if it.get("skipped"):
+        pytest.skip(it["skipped"])
+    assert not it.get("error"), it.get("error")
+    d = it["data"]
+    ours, foreign, by_path = "ours", "foreign (native C PD)", "ours by path (DsmcController.fmu)"
+    assert set(d["us_per_sample"]) == {ours, foreign, by_path}
+    assert all(_number(v) for v in d["us_per_sample"].values())
+    # the headline is the foreign loop's time per controller sample over ours, from the same rounds
+    assert it["headline"]["target"] == "<= 1.15"
+    assert it["headline"]["value"] == pytest.approx(d["us_per_sample"][foreign] / d["us_per_sample"][ours])
+    assert d["ratio_by_path_ours"] == pytest.approx(d["us_per_sample"][by_path] / d["us_per_sample"][ours])
+    assert d["times"][ours]["n"] == d["times"][foreign]["n"] == d["times"]["floor"]["n"] == d["repeats"]
+    # our controller by path is ours: recognised, and its rows are ours bit for bit
+    assert d["by_path_recognised"] and d["by_path_identical"]
+    assert set(d["outcomes"].values()) == {"converged"}
+    # one master, one schedule: every loop makes the same FMI calls, kind by kind (6 per sample, and the
+    # final point's)
+    calls = d["fmu_calls"]
+    assert calls[foreign] == calls[ours] == calls[by_path]
+    assert sum(calls[ours].values()) == 6 * d["samples"] + 3
+    assert set(d["floor_us"]) == {"fmi2SetReal", "fmi2DoStep", "fmi2GetReal"}
+    assert d["floor_per_call_us"] == pytest.approx(sum(d["floor_us"].values()) / 3)
+    for k, v in d["loop_over_floor"].items():
+        assert v == pytest.approx(d["us_per_sample"][k] / (d["calls_per_sample"][k] * d["floor_per_call_us"]))
+
+
 def test_sweep_item_runs_the_big_map_with_one_and_two_workers(result):
     d = _item(result, "sweep")["data"]
     big = d["big_map"]

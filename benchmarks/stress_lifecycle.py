@@ -10,7 +10,7 @@ failures by signal or exit code, plus what they printed (glibc's heap
 messages, valgrind's invalid accesses).
 
 Lifecycles (both FMUs; ``--ops`` picks a subset):
-  run            Master.run of 0.2 s (the master is reused: fmi2Reset between runs)
+  run            Master.run of 0.2 s of the scenario's system (the master is reused: fmi2Reset between runs)
   reset          instantiate, initialise, step, fmi2Reset, initialise, step, free
   refuse_set     a NaN input (refused in fmi2SetReal: fmi2Fatal), then free
   refuse_step    a doStep that raises inside the FMU (fmi2Fatal), then free
@@ -169,12 +169,20 @@ def _module(name: str) -> Any:
     return importlib.import_module("scara_cosim." + name)
 
 
+def _scenario_module() -> Any:
+    """The scenario module of the layout: system/scenario.py, else (before the one master) cosim/scenario.py."""
+    try:
+        return _module("system.scenario")
+    except (ImportError, KeyError):
+        return _module("cosim.scenario")
+
+
 class _Worker:
     """The lifecycles of one worker process, and the reference-count books."""
 
     def __init__(self, args: argparse.Namespace) -> None:
         cv, pv = _module("controller.variables"), _module("plant.variables")
-        fmu_files, master, scenario = _module("fmutools.fmu_files"), _module("cosim.master"), _module("cosim.scenario")
+        fmu_files, master, scenario = _module("fmutools.fmu_files"), _module("cosim.master"), _scenario_module()
 
         self.args = args
         self.rng = random.Random(args.seed)
@@ -184,6 +192,13 @@ class _Worker:
         fmus = Path(args.fmus)
         self.files = {m: fmu_files.open_fmu(fmus / f"{m}.fmu", m, self.rows[m].keys()) for m in self.rows}
         self.scenario = scenario.load(None, sets=["experiment.stop_time=0.2"])
+        self.system = None           # the one master's (system/ of the layout): the scenario's system, FMUs filled
+        try:
+            from_scenario = _module("system.from_scenario").from_scenario
+        except (ImportError, KeyError):                  # a layout before the one master
+            from_scenario = None
+        if from_scenario is not None:
+            self.system = from_scenario(self.scenario).with_fmus({m: f.path for m, f in self.files.items()})
         self.master = None           # one Master, reused (fmi2Reset between runs)
         self.kept: List[Any] = []    # instances left alive (second builds kept)
         self.abandoned: List[Any] = []
@@ -207,7 +222,10 @@ class _Worker:
 
     def _free(self, model: str, inst) -> None:
         inst.slave.freeInstance()
-        inst.alive = False
+        if isinstance(getattr(type(inst), "alive", None), property):     # an instance that keeps its FMI state
+            inst.state = getattr(sys.modules[type(inst).__module__], "FREED", "freed")
+        else:
+            inst.alive = False
         self.live[model] -= 1
 
     def _init(self, inst, **params) -> None:
@@ -309,10 +327,16 @@ class _Worker:
             if self.master is not None:
                 self.master.close()
                 self.live.subtract({"ScaraPlant": 1, "DsmcController": 1})
-            self.master = self.master_mod.Master(self.files["ScaraPlant"].path,
-                                                 self.files["DsmcController"].path, echo=lambda line: None)
+            if self.system is not None:
+                self.master = self.master_mod.Master(self.system, echo=lambda line: None)
+            else:
+                self.master = self.master_mod.Master(self.files["ScaraPlant"].path,
+                                                     self.files["DsmcController"].path, echo=lambda line: None)
             self.live.update({"ScaraPlant": 1, "DsmcController": 1})
-        info = self.master.run(self.scenario, lambda t, y, u: True)
+        if self.system is not None:
+            info = self.master.run(self.system, lambda t, row: True)
+        else:
+            info = self.master.run(self.scenario, lambda t, y, u: True)
         if not info.completed:
             raise RuntimeError(f"run did not complete: {info.message}")
 
@@ -444,9 +468,14 @@ class _Worker:
         if libcosim_engine.available() is not None:
             self.ops["libcosim unavailable: run instead"] += 1
             return self.op_run()
-        m = libcosim_engine.LibcosimMaster(self.files["ScaraPlant"].path, self.files["DsmcController"].path,
-                                           echo=lambda line: None)
-        info = m.run(libcosim_engine.as_jacobi(self.scenario), lambda t, y, u: True)
+        if self.system is not None:
+            system = libcosim_engine.as_jacobi(self.system)
+            m = libcosim_engine.LibcosimMaster(system, echo=lambda line: None)
+            info = m.run(system, lambda t, row: True)
+        else:
+            m = libcosim_engine.LibcosimMaster(self.files["ScaraPlant"].path, self.files["DsmcController"].path,
+                                               echo=lambda line: None)
+            info = m.run(libcosim_engine.as_jacobi(self.scenario), lambda t, y, u: True)
         m.close()
         if not info.completed:
             raise RuntimeError(f"libcosim run did not complete: {info.message}")

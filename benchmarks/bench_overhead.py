@@ -2,8 +2,8 @@
 
 The logic lives in orchestrator/bench/items/overhead.py (``item_overhead``): the default scenario
 (thesis-fig13: Ts = 0.01 s, 20 s, adaptive plant) run three ways, alternating round by
-round after a warm-up round (cosim+folder: runner.simulate with a result folder; cosim:
-runner.simulate writing nothing, one Master reused with fmi2Reset in between; direct:
+round after a warm-up round (cosim+folder: an engine session's run with a result folder; cosim:
+the same writing nothing, the session's master reused with fmi2Reset in between; direct:
 cosim.direct.simulate_direct, the same plant and law code without FMI), the
 derivative evaluations per sample of each (they must agree), and where the
 co-simulation's time goes (timers around every FMU call, and a cProfile run).

@@ -5,7 +5,7 @@ Each revision is exported (``git archive``) into a temporary folder; every round
 interpreter per revision (order alternating), each timing five runs of the default scenario
 (CPU time, so other users of the machine disturb it less) after one warm-up run.  Reports us
 per sample (min over rounds), derivative evaluations per sample and, with --cosim, the
-co-simulation (runner.simulate, no result folder), its overhead over the direct loop and the
+co-simulation (one master reused, no result folder), its overhead over the direct loop and the
 result folder's extra wall time.
 
     .venv/bin/python benchmarks/direct_ab.py BEFORE [AFTER] [--rounds N] [--cosim] [--set KEY=VALUE ...]
@@ -28,10 +28,17 @@ ROOT = Path(__file__).resolve().parent.parent
 CHILD = r'''
 import json, sys, tempfile, time
 from pathlib import Path
+session = None
 try:
+    import scara_cosim
     from scara_cosim.cosim import direct, runner
-    from scara_cosim.system import scenario
-    from scara_cosim.cosim.master import Master
+    # by the revision's files (an editable install's finder may serve a module the revision lacks)
+    if (Path(scara_cosim.__file__).parent / "system" / "scenario.py").is_file():
+        from scara_cosim.system import scenario
+        from scara_cosim.engines import Session as session     # the one master, through an engine session
+    else:                                # before the one master
+        from scara_cosim.cosim import scenario
+        from scara_cosim.cosim.master import Master
 except ImportError:                      # before the package layout (scara_cosim)
     from orchestrator import direct, runner, scenario
     from orchestrator.master import Master
@@ -54,13 +61,19 @@ for _ in range(6):
     ts.append(time.process_time() - t0)
 out = {"us_per_sample": 1e6 * min(ts[1:]) / n, "evals_per_sample": made[-1].n_eval / n}
 if fmus != "-":
-    m = Master(Path(fmus) / "ScaraPlant.fmu", Path(fmus) / "DsmcController.fmu", echo=lambda s: None)
+    if session is not None:
+        from scara_cosim.fmutools.fmu_files import default_paths
+        m = session("fmpy", paths=default_paths(Path(fmus)))
+        run = lambda folder: m.simulate(sc, folder)
+    else:
+        m = Master(Path(fmus) / "ScaraPlant.fmu", Path(fmus) / "DsmcController.fmu", echo=lambda s: None)
+        run = lambda folder: runner.simulate(sc, folder, m)
     cpu, folder, bare = [], [], []
     with tempfile.TemporaryDirectory() as tmp:
         for _ in range(6):
-            t0 = time.process_time(); runner.simulate(sc, None, m); cpu.append(time.process_time() - t0)
-            t0 = time.perf_counter(); runner.simulate(sc, Path(tmp) / "o", m); folder.append(time.perf_counter() - t0)
-            t0 = time.perf_counter(); runner.simulate(sc, None, m); bare.append(time.perf_counter() - t0)
+            t0 = time.process_time(); run(None); cpu.append(time.process_time() - t0)
+            t0 = time.perf_counter(); run(Path(tmp) / "o"); folder.append(time.perf_counter() - t0)
+            t0 = time.perf_counter(); run(None); bare.append(time.perf_counter() - t0)
     m.close()
     out.update(cosim_us_per_sample=1e6 * min(cpu[1:]) / n, folder_wall=min(folder[1:]), bare_wall=min(bare[1:]))
 print(json.dumps(out))

@@ -1,4 +1,4 @@
-"""All six benchmarks in one run (a thin wrapper around ``scara-cosim bench``, orchestrator/bench/harness.py).
+"""Every benchmark in one run (a thin wrapper around ``scara-cosim bench``, orchestrator/bench/harness.py).
 
     .venv/bin/python benchmarks/run_all.py                      # full run, a few minutes; table on stdout
     .venv/bin/python benchmarks/run_all.py --markdown docs/benchmarks.md

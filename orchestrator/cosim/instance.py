@@ -59,7 +59,8 @@ class _Slave:
         self.echo = None          # what fmi2Instantiate logs goes into the error below, if it fails
         self.messages: List[str] = []
         self.state = FREED        # until fmi2Instantiate succeeds
-        self.used = False         # initialised by a run since it was instantiated or reset
+        self.used = False
+        self.flags: Any = None    # an FMI 3.0 instance's doStep flags (kept alive while it lives)         # initialised by a run since it was instantiated or reset
         cwd = os.getcwd()
         fmi3 = fmu.model_description.fmiVersion.startswith("3.")
         if fmi3:       # an FMI 3.0 FMU behind the same calls (cosim/fmi3_slave.py)

@@ -64,12 +64,13 @@ class Layout:
                 pos[(col.component or "", col.variable or "")] = col_i
         for i, c in enumerate(system.components):
             names = c.output_names()
-            cols = [pos.get((c.name, n)) for n in names]
+            found = [pos.get((c.name, n)) for n in names]
             if not names:
                 continue
-            if None in cols or cols != list(range(cols[0], cols[0] + len(cols))):     # type: ignore[operator]
+            cols = [x for x in found if x is not None]
+            if len(cols) != len(found) or cols != list(range(cols[0], cols[0] + len(cols))):
                 raise ValueError(f"the columns of {c.name}'s outputs must lie side by side in its order")
-            self.outputs[i] = (int(cols[0]), names)       # type: ignore[arg-type]
+            self.outputs[i] = (cols[0], names)
         self.pos = pos
         self.index = index
         self.computed = [(i, col) for i, col in enumerate(system.columns) if col.kind in ("reference", "error")]
@@ -84,14 +85,14 @@ def _computed(w: "_Writer", system: System, layout: "Layout", t: str, depth: int
         ref = system.outcome.references[q]
         if ref.source is not None:
             src = layout.pos[(ref.source.component, ref.source.variable)]
-            w.value(f"RA{col_i}", lambda sy, q=q: sy.outcome.references[q].source.factor, system)
-            w.value(f"RO{col_i}", lambda sy, q=q: sy.outcome.references[q].source.offset, system)
+            w.value(f"RA{col_i}", _getter("ref.source.factor", q), system)
+            w.value(f"RO{col_i}", _getter("ref.source.offset", q), system)
             w.line(depth, f"ROW[{col_i}] = RA{col_i} * ROW[{src}] + RO{col_i}")
             continue
-        w.value(f"W{col_i}", lambda sy, q=q: sy.outcome.references[q].omega, system)
+        w.value(f"W{col_i}", _getter("ref.omega", q), system)
         w.line(depth, f"_c = cos(W{col_i} * {t})")
-        w.value(f"RO{col_i}", lambda sy, q=q: sy.outcome.references[q].offset, system)
-        w.value(f"RA{col_i}", lambda sy, q=q: sy.outcome.references[q].amp, system)
+        w.value(f"RO{col_i}", _getter("ref.offset", q), system)
+        w.value(f"RA{col_i}", _getter("ref.amp", q), system)
         w.line(depth, f"ROW[{col_i}] = RO{col_i} - RA{col_i} * _c")
     for col_i, col in layout.computed:
         if col.kind != "error":
@@ -100,8 +101,8 @@ def _computed(w: "_Writer", system: System, layout: "Layout", t: str, depth: int
         sig = system.outcome.tracked[q]
         src = layout.pos[(sig.component, sig.variable)]
         ref_col = next(ci for ci, c in layout.computed if c.kind == "reference" and c.index == q)
-        w.value(f"EA{col_i}", lambda sy, q=q: sy.outcome.tracked[q].factor, system)
-        w.value(f"EB{col_i}", lambda sy, q=q: sy.outcome.tracked[q].offset, system)
+        w.value(f"EA{col_i}", _getter("tracked.factor", q), system)
+        w.value(f"EB{col_i}", _getter("tracked.offset", q), system)
         w.line(depth, f"ROW[{col_i}] = EA{col_i} * ROW[{src}] + EB{col_i} - ROW[{ref_col}]")
 
 
@@ -147,11 +148,31 @@ def _expr(p: Point, i: int, N: Sequence[int], system_j: Dict[int, str], row_expr
     return row_expr
 
 
+Getter = Callable[[System], Any]
+
+
+def _getter(kind: str, q: int) -> Getter:
+    """How a run's value is read from its system: ``kind`` of the component, link, reference or tracked signal ``q``."""
+    def get(sy: System) -> Any:
+        if kind == "step":
+            return sy.period / sy.components[q].steps
+        if kind == "delay":
+            return sy.components[q].delay
+        if kind in ("factor", "offset"):
+            return getattr(sy.links[q], kind)
+        if kind in ("ref.offset", "ref.amp", "ref.omega"):
+            return getattr(sy.outcome.references[q], kind[4:])
+        if kind in ("ref.source.factor", "ref.source.offset"):
+            return getattr(sy.outcome.references[q].source, kind[11:])
+        return getattr(sy.outcome.tracked[q], kind[8:])       # "tracked.factor", "tracked.offset"
+    return get
+
+
 class _Writer:
     def __init__(self) -> None:
         self.lines: List[str] = []
         self.binds: Dict[str, Any] = {}
-        self.values: List[Tuple[str, Callable[[System], Any]]] = []
+        self.values: List[Tuple[str, Getter]] = []
         self._sets: Dict[Tuple, str] = {}
 
     def line(self, depth: int, text: str) -> None:
@@ -161,7 +182,7 @@ class _Writer:
         self.binds[name] = value
         return name
 
-    def value(self, name: str, get: Callable[[System], Any], system: System) -> str:
+    def value(self, name: str, get: "Getter", system: System) -> str:
         """A binding that is one of the system's values (a step, a link's factor): read again every run."""
         self.binds[name] = get(system)
         self.values.append((name, get))
@@ -185,8 +206,8 @@ def build(system: System, plan: Plan, calls: Sequence[Calls], layout: Layout, ro
         w.bind(f"S{i}", c.set)
         w.bind(f"D{i}", c.step)
         w.bind(f"N{i}", N[i])
-        w.value(f"H{i}", lambda sy, i=i: sy.period / sy.components[i].steps, system)
-        w.value(f"DL{i}", lambda sy, i=i: sy.components[i].delay, system)
+        w.value(f"H{i}", _getter("step", i), system)
+        w.value(f"DL{i}", _getter("delay", i), system)
         if i in layout.outputs:
             off, names = layout.outputs[i]
             w.bind(f"VRO{i}", vr_out[i])
@@ -231,12 +252,13 @@ def build(system: System, plan: Plan, calls: Sequence[Calls], layout: Layout, ro
             w._sets[key] = name
             w.bind(f"VS{name}", (ctypes.c_uint * len(vrs))(*vrs))
             w.bind(f"NS{name}", len(vrs))
-            contiguous = (all(links[li].identity for li in lis) and None not in cols
+            known = [x for x in cols if x is not None]
+            contiguous = (all(links[li].identity for li in lis) and len(known) == len(cols)
                           and len({s for s, _ in srcs}) == 1
-                          and cols == list(range(cols[0], cols[0] + len(cols))))        # type: ignore[operator]
+                          and known == list(range(known[0], known[0] + len(known))))
             if contiguous:
                 w.bind(f"BS{name}", (ctypes.c_double * len(vrs)).from_buffer(
-                    row, int(cols[0]) * ctypes.sizeof(ctypes.c_double)))              # type: ignore[arg-type]
+                    row, known[0] * ctypes.sizeof(ctypes.c_double)))
                 w.binds[f"_gather{name}"] = None
             else:
                 w.bind(f"BS{name}", (ctypes.c_double * len(vrs))())
@@ -249,8 +271,8 @@ def build(system: System, plan: Plan, calls: Sequence[Calls], layout: Layout, ro
                     if k.identity:
                         gather.append(f"BS{name}[{q}] = ROW[{col}]")
                     else:
-                        w.value(f"LA{name}_{q}", lambda sy, li=li: sy.links[li].factor, system)
-                        w.value(f"LB{name}_{q}", lambda sy, li=li: sy.links[li].offset, system)
+                        w.value(f"LA{name}_{q}", _getter("factor", li), system)
+                        w.value(f"LB{name}_{q}", _getter("offset", li), system)
                         gather.append(f"BS{name}[{q}] = LA{name}_{q} * ROW[{col}] + LB{name}_{q}")
                 w.binds[f"_gather{name}"] = gather
         for g in w.binds[f"_gather{name}"] or []:

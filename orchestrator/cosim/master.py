@@ -74,7 +74,7 @@ def calls_of(inst: _Slave) -> loop_mod.Calls:
         f3 = s.s
         from fmpy.fmi3 import fmi3Boolean, fmi3Float64
         flags = (fmi3Boolean(), fmi3Boolean(), fmi3Boolean(), fmi3Float64())
-        inst._flags = flags                       # alive as long as the instance: fmi3DoStep writes into them
+        inst.flags = flags             # alive as long as the instance: fmi3DoStep writes into them
         return loop_mod.Calls(f3.component, _raw(f3, "fmi3GetFloat64"), _raw(f3, "fmi3SetFloat64"),
                               _raw(f3, "fmi3DoStep"), fmi3=True, flags=tuple(ctypes.byref(x) for x in flags),
                               names=("fmi3GetFloat64", "fmi3SetFloat64", "fmi3DoStep"))
@@ -200,7 +200,8 @@ class _Run:
             fn, binds, values = cached[3]
             loop_mod.rebind(binds, values, system)
             # a sink object's own __call__, bound: calling the object itself goes through its type's slot
-            push = sink.__call__ if isinstance(vars(type(sink)).get("__call__"), FunctionType) else sink
+            target: Any = sink
+            push = target.__call__ if isinstance(vars(type(sink)).get("__call__"), FunctionType) else sink
             every = max(1, n // 200)
             stopped = fn(binds, n, P, push, progress, every, _SIGINT)
             if stopped is not None:

@@ -134,7 +134,7 @@ class Session:
                  store: Optional["ColumnStore"] = None, prepared: bool = False) -> Dict[str, Any]:
         """Co-simulate one system; write the result folder (None: nothing); return the summary."""
         from scara_cosim.cosim import runner
-        system = sc if prepared else self.prepare(sc)
+        system = system_of(sc) if prepared else self.prepare(sc)
         return runner.simulate(system, folder, self._open(system), progress_bar=progress_bar, store=store)
 
     def close(self) -> None:

@@ -60,6 +60,7 @@ class _Slave:
         self.messages: List[str] = []
         self.state = FREED        # until fmi2Instantiate succeeds
         self.used = False         # initialised by a run since it was instantiated or reset
+        self._flags: Tuple[Any, ...] = ()   # FMI 3.0: what fmi3DoStep writes into (cosim/master.py calls_of)
         cwd = os.getcwd()
         fmi3 = fmu.model_description.fmiVersion.startswith("3.")
         if fmi3:       # an FMI 3.0 FMU behind the same calls (cosim/fmi3_slave.py)

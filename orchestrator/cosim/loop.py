@@ -67,9 +67,10 @@ class Layout:
             cols = [pos.get((c.name, n)) for n in names]
             if not names:
                 continue
-            if None in cols or cols != list(range(cols[0], cols[0] + len(cols))):     # type: ignore[operator]
+            first = cols[0]
+            if first is None or cols != list(range(first, first + len(cols))):
                 raise ValueError(f"the columns of {c.name}'s outputs must lie side by side in its order")
-            self.outputs[i] = (int(cols[0]), names)       # type: ignore[arg-type]
+            self.outputs[i] = (first, names)
         self.pos = pos
         self.index = index
         self.computed = [(i, col) for i, col in enumerate(system.columns) if col.kind in ("reference", "error")]
@@ -198,12 +199,13 @@ def build(system: System, plan: Plan, calls: Sequence[Calls], layout: Layout, ro
             w._sets[key] = name
             w.bind(f"VS{name}", (ctypes.c_uint * len(vrs))(*vrs))
             w.bind(f"NS{name}", len(vrs))
-            contiguous = (all(links[li].identity for li in lis) and None not in cols
+            first = cols[0]
+            contiguous = (all(links[li].identity for li in lis) and first is not None
                           and len({s for s, _ in srcs}) == 1
-                          and cols == list(range(cols[0], cols[0] + len(cols))))        # type: ignore[operator]
-            if contiguous:
+                          and cols == list(range(first, first + len(cols))))
+            if contiguous and first is not None:
                 w.bind(f"BS{name}", (ctypes.c_double * len(vrs)).from_buffer(
-                    row, int(cols[0]) * ctypes.sizeof(ctypes.c_double)))              # type: ignore[arg-type]
+                    row, first * ctypes.sizeof(ctypes.c_double)))
                 w.binds[f"_gather{name}"] = None
             else:
                 w.bind(f"BS{name}", (ctypes.c_double * len(vrs))())

@@ -23,7 +23,7 @@ import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import FunctionType
-from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
+from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple, cast
 
 from scara_cosim.cosim import formatted_log, loop as loop_mod, plan as plan_mod
 from scara_cosim.cosim.instance import STEPPING, _one_line, _Slave, fresh
@@ -189,7 +189,7 @@ class _Run:
             fn, binds = loop_mod.build(system, plan, calls, layout, row, vr_out,
                                        lambda i, var: self.files[i].vr(var))
             # a sink object's own __call__, bound: calling the object itself goes through its type's slot
-            push = sink.__call__ if isinstance(vars(type(sink)).get("__call__"), FunctionType) else sink
+            push = cast(Any, sink).__call__ if isinstance(vars(type(sink)).get("__call__"), FunctionType) else sink
             every = max(1, n // 200)
             stopped = fn(binds, n, P, push, progress, every, _SIGINT)
             if stopped is not None:

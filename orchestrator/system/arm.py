@@ -6,6 +6,7 @@ torques present (zero) even when the system has no disturbance.
 """
 from __future__ import annotations
 
+from types import ModuleType
 from typing import Tuple
 
 from scara_cosim.controller import variables as controller_vars
@@ -13,7 +14,7 @@ from scara_cosim.disturbance import variables as dist_vars
 from scara_cosim.plant import variables as plant_vars
 
 
-def _outputs(table) -> Tuple[str, ...]:       # type: ignore[no-untyped-def]
+def _outputs(table: ModuleType) -> Tuple[str, ...]:
     return tuple(r.name for r in table.TABLE if r.causality == "output" and r.type == "Real")
 
 

@@ -257,12 +257,12 @@ def replace_roles(data: Dict[str, Any], plant_fmu: Any, controller_fmu: Any,
         table = dict(table) if isinstance(table, dict) else {}
         resolved = str(Path(str(path)).resolve())
         info = foreign.describe(Path(resolved), role)
+        new: Dict[str, Any] = {}
         if ours.recognise(info) == OURS[role]:        # our own model, given by path: the section stays ours
             new = {k: v for k, v in table.items() if k not in RESERVED}
             new["fmu"] = resolved
             data[role] = new
             continue
-        new: Dict[str, Any] = {}
         if table and "fmu" not in table:
             kept = []
             if role == "controller":

@@ -160,13 +160,23 @@ def _old_layout(src: Path) -> bool:
 def _module(name: str) -> Any:
     """Module ``name`` (today's dotted path below scara_cosim) from the layout the workers were started for."""
     import importlib
+    import importlib.util
     if os.environ.get("STRESS_OLD_LAYOUT") == "1":
         old = {"cosim.master": "orchestrator.master", "cosim.scenario": "orchestrator.scenario",
                "fmutools.fmu_files": "orchestrator.fmu_files", "fmutools.build": "orchestrator.build",
                "interop.libcosim_engine": "orchestrator.libcosim_engine",
                "plant.variables": "plant.variables", "controller.variables": "controller.variables"}
         return importlib.import_module(old[name])
+    if name == "cosim.scenario" and importlib.util.find_spec("scara_cosim.system") is not None:
+        name = "system.scenario"      # where today's code keeps it
     return importlib.import_module("scara_cosim." + name)
+
+
+def _one_master_api() -> bool:
+    """True for code with one master for any system (``Master(system)``, ``run(system, sink(t, row))``);
+    False for an older checkout's ``Master(plant_fmu, controller_fmu)``, ``run(scenario, sink(t, y, u))``."""
+    import importlib.util
+    return os.environ.get("STRESS_OLD_LAYOUT") != "1" and importlib.util.find_spec("scara_cosim.system") is not None
 
 
 class _Worker:
@@ -184,6 +194,10 @@ class _Worker:
         fmus = Path(args.fmus)
         self.files = {m: fmu_files.open_fmu(fmus / f"{m}.fmu", m, self.rows[m].keys()) for m in self.rows}
         self.scenario = scenario.load(None, sets=["experiment.stop_time=0.2"])
+        self.system = None           # today's code: the scenario's system on these FMUs
+        if _one_master_api():
+            engines = _module("engines")
+            self.system = engines.system_of(self.scenario).with_fmus({m: f.path for m, f in self.files.items()})
         self.master = None           # one Master, reused (fmi2Reset between runs)
         self.kept: List[Any] = []    # instances left alive (second builds kept)
         self.abandoned: List[Any] = []
@@ -207,7 +221,10 @@ class _Worker:
 
     def _free(self, model: str, inst) -> None:
         inst.slave.freeInstance()
-        inst.alive = False
+        if isinstance(getattr(type(inst), "alive", None), property):
+            inst.state = "freed"         # today's instance knows its FMI state
+        else:
+            inst.alive = False
         self.live[model] -= 1
 
     def _init(self, inst, **params) -> None:
@@ -309,10 +326,16 @@ class _Worker:
             if self.master is not None:
                 self.master.close()
                 self.live.subtract({"ScaraPlant": 1, "DsmcController": 1})
-            self.master = self.master_mod.Master(self.files["ScaraPlant"].path,
-                                                 self.files["DsmcController"].path, echo=lambda line: None)
+            if self.system is not None:
+                self.master = self.master_mod.Master(self.system, echo=lambda line: None)
+            else:
+                self.master = self.master_mod.Master(self.files["ScaraPlant"].path,
+                                                     self.files["DsmcController"].path, echo=lambda line: None)
             self.live.update({"ScaraPlant": 1, "DsmcController": 1})
-        info = self.master.run(self.scenario, lambda t, y, u: True)
+        if self.system is not None:
+            info = self.master.run(self.system, lambda t, row: True)
+        else:
+            info = self.master.run(self.scenario, lambda t, y, u: True)
         if not info.completed:
             raise RuntimeError(f"run did not complete: {info.message}")
 
@@ -444,9 +467,14 @@ class _Worker:
         if libcosim_engine.available() is not None:
             self.ops["libcosim unavailable: run instead"] += 1
             return self.op_run()
-        m = libcosim_engine.LibcosimMaster(self.files["ScaraPlant"].path, self.files["DsmcController"].path,
-                                           echo=lambda line: None)
-        info = m.run(libcosim_engine.as_jacobi(self.scenario), lambda t, y, u: True)
+        if self.system is not None:
+            system = libcosim_engine.as_run(self.system, lambda line: None)
+            m = libcosim_engine.LibcosimMaster(system, echo=lambda line: None)
+            info = m.run(system, lambda t, row: True)
+        else:
+            m = libcosim_engine.LibcosimMaster(self.files["ScaraPlant"].path, self.files["DsmcController"].path,
+                                               echo=lambda line: None)
+            info = m.run(libcosim_engine.as_jacobi(self.scenario), lambda t, y, u: True)
         m.close()
         if not info.completed:
             raise RuntimeError(f"libcosim run did not complete: {info.message}")

@@ -149,13 +149,19 @@ def test_bad_settings_are_refused_in_one_line(sets, words):
 def test_libcosim_and_ssp_step_a_fractional_delay_finer_and_refuse_only_what_no_grid_holds(tmp_path):
     """d = 0.5: every FMU of the fixed-step system steps Ts / 2 (tests/interop/test_interop_fractional.py
     runs it); a d that no grid of at most ssp.MAX_FIXED_SUBSTEPS steps per Ts holds is refused."""
+    from scara_cosim import engines
     from scara_cosim.interop import ssp
-    t = ssp.timing(H.load(None, ["controller.delay_fraction=0.5"]))
-    assert (t.substeps, t.base_ns, t.controller_ns) == (2, 5_000_000, 5_000_000)
-    sc = H.load(None, ["controller.delay_fraction=0.1234567"])
-    for call in (lambda: ssp.timing(sc), lambda: ssp.system_structure(sc, {})):
+
+    def controller_ns(system):
+        t = ssp.timing(system)
+        return t, t.base_ns * t.every(system.component("controller"))
+
+    t, ns = controller_ns(engines.system_of(H.load(None, ["controller.delay_fraction=0.5"])))
+    assert (t.substeps, t.base_ns, ns) == (2, 5_000_000, 5_000_000)
+    system = engines.system_of(H.load(None, ["controller.delay_fraction=0.1234567"]))
+    for call in (lambda: ssp.timing(system), lambda: ssp.system_structure(system, {})):
         with pytest.raises(UserError) as info:
             call()
         assert "delay_fraction = 0.1234567" in str(info.value) and "engine fmpy" in str(info.value)
-    t = ssp.timing(H.load(None, ["controller.delay_fraction=1.0", "controller.law=1"]))   # d = 1: Ts per step
-    assert (t.substeps, t.controller_ns) == (1, 10_000_000)
+    t, ns = controller_ns(engines.system_of(H.load(None, ["controller.delay_fraction=1.0", "controller.law=1"])))
+    assert (t.substeps, ns) == (1, 10_000_000)      # d = 1: Ts per step

@@ -7,15 +7,24 @@ import numpy as np
 import pytest
 
 from scara_cosim.cosim import classify, results
-from scara_cosim.system.arm import CTRL_OUT, DIST_OUT, PLANT_OUT
+from scara_cosim.system import scenario
+from scara_cosim.system.arm import COLUMNS
+from scara_cosim.system.from_scenario import from_scenario
+
+
+def _arm(stop_time: float):
+    """Our arm's system (thesis-fig13, its result table's columns) with ``stop_time`` [s]."""
+    system = from_scenario(scenario.load(None, [f"experiment.stop_time={stop_time!r}"]))
+    assert ("time",) + tuple(c.name for c in system.columns) == COLUMNS
+    return system
 
 
 def _rows(n_rows: int, blow_up_at: int, h: float = 0.01) -> np.ndarray:
     """Synthetic rows: s and e oscillate and grow; from row ``blow_up_at`` on q is past the bound."""
     rng = np.random.default_rng(7)
     i = np.arange(n_rows)
-    data = np.zeros((n_rows, len(results.COLUMNS)))
-    cols = {n: k for k, n in enumerate(results.COLUMNS)}
+    data = np.zeros((n_rows, len(COLUMNS)))
+    cols = {n: k for k, n in enumerate(COLUMNS)}
     data[:, cols["time"]] = i * h
     data[:, cols["q1"]] = np.where(i < blow_up_at, 0.01 * i, classify.Q_BOUND * 2)
     data[:, cols["q2"]] = np.sin(i * h)
@@ -28,13 +37,11 @@ def _rows(n_rows: int, blow_up_at: int, h: float = 0.01) -> np.ndarray:
 
 
 def _feed(sink, data: np.ndarray) -> int:
-    """Feed rows to the sink as the master does; returns how many it took."""
-    y = (ctypes.c_double * len(PLANT_OUT))()
-    u = (ctypes.c_double * (len(CTRL_OUT) + len(DIST_OUT)))()
+    """Feed rows to the sink as the master does (one ctypes row, reused); returns how many it took."""
+    y = (ctypes.c_double * (len(COLUMNS) - 1))()
     for n, row in enumerate(data):
-        y[:] = list(row[1:1 + len(PLANT_OUT)])
-        u[:] = list(row[1 + len(PLANT_OUT):])
-        if not sink(float(row[0]), y, u):
+        y[:] = list(row[1:])
+        if not sink(float(row[0]), y):
             return n + 1
     return len(data)
 
@@ -42,7 +49,7 @@ def _feed(sink, data: np.ndarray) -> int:
 @pytest.mark.parametrize("with_file", [True, False])
 def test_tail_of_an_early_stop_equals_the_tail_of_what_ran(tmp_path, with_file):
     data = _rows(5000, blow_up_at=3001)
-    sink = results.ResultSink(tmp_path if with_file else None, stop_time=100.0, chunk=64)
+    sink = results.ResultSink(tmp_path if with_file else None, _arm(100.0), chunk=64)
     rows = _feed(sink, data)
     assert rows == 3002 and sink.t_diverged == pytest.approx(30.01)
     sink.finish(complete=True)
@@ -51,11 +58,11 @@ def test_tail_of_an_early_stop_equals_the_tail_of_what_ran(tmp_path, with_file):
     ran = data[:rows]
     t = ran[:, 0]
     tail = t >= 0.8 * t[-1]
-    cols = {n: i for i, n in enumerate(results.COLUMNS)}
+    cols = {n: i for i, n in enumerate(COLUMNS)}
     want_e = np.abs(ran[tail][:, [cols["e1"], cols["e2"]]]).max()
     want_s = np.abs(ran[tail][:, [cols["s1"], cols["s2"]]]).max()
-    assert sink.stats.max_e == want_e
-    assert sink.stats.max_s == want_s
+    assert sink.judge.stats.max_e == want_e
+    assert sink.judge.stats.max_s == want_s
     # and not the maxima over the whole run (the tail really was cut)
     assert want_s < np.abs(ran[:, [cols["s1"], cols["s2"]]]).max() == 10.0
     assert want_e < np.abs(ran[:, [cols["e1"], cols["e2"]]]).max() == 10.0
@@ -66,7 +73,7 @@ def test_tail_of_an_early_stop_equals_the_tail_of_what_ran(tmp_path, with_file):
 
 
 def test_memory_of_a_streamed_run_does_not_keep_rows(tmp_path):
-    sink = results.ResultSink(tmp_path, stop_time=1000.0, chunk=64)
+    sink = results.ResultSink(tmp_path, _arm(1000.0), chunk=64)
     _feed(sink, _rows(4000, blow_up_at=10**9))
     assert sink._history_rows == 0            # with a CSV nothing is kept in memory
     sink.finish(complete=True)
@@ -83,7 +90,7 @@ def test_csv_rows_read_back_to_the_same_doubles(tmp_path):
     from scara_cosim.cosim import csvchunk
     rng = np.random.default_rng(3)
     n = 3 * csvchunk.PIECE + 5                      # several pieces and a short last one
-    data = rng.standard_normal((n, len(results.COLUMNS))) * 10.0 ** rng.integers(-300, 300, (n, len(results.COLUMNS)))
+    data = rng.standard_normal((n, len(COLUMNS))) * 10.0 ** rng.integers(-300, 300, (n, len(COLUMNS)))
     data[0, :6] = [-0.0, 5e-324, 1.7976931348623157e308, 0.1 + 0.2, 1 / 3, 2.0 ** 53 + 2]
     data[7, 3], data[8, 4], data[9, 5] = np.nan, np.inf, -np.inf
     fh = io.BytesIO()

@@ -160,7 +160,7 @@ def test_plant_failure_mid_run(tmp_path, fmu_dir, monkeypatch):
     data = _assert_failed_run(tmp_path, s, 5.4)
     assert len(data) == 28 and s["rows"] == 28
     assert "[plant ERROR]" in s["message"] and "acceleration not finite" in s["message"]
-    assert s["message"].startswith("stepping failed at t = 5.4 s")
+    assert s["message"].startswith("plant fmi2DoStep failed at t = 5.4 s (discard): [plant ERROR]")
     assert np.all(np.isfinite(data))
 
 

@@ -11,6 +11,7 @@ import orch_helpers as H
 from scara_cosim.cosim import results
 from scara_cosim.errors import UserError
 from scara_cosim.plots import run_figures
+from scara_cosim.system.arm import COLUMNS
 
 PNG = b"\x89PNG\r\n\x1a\n"
 
@@ -35,8 +36,8 @@ def copy(result_folder, tmp_path):
 def test_load_folder_gives_the_columns_the_summary_and_the_scenario(result_folder):
     cols, summary, sc = run_figures.load_folder(result_folder)
     data = H.table(result_folder)
-    assert list(cols) == list(results.COLUMNS)
-    assert np.array_equal(cols["tau1"], data[:, results.COLUMNS.index("tau1")])
+    assert list(cols) == list(COLUMNS)
+    assert np.array_equal(cols["tau1"], data[:, COLUMNS.index("tau1")])
     assert summary == json.loads((result_folder / results.SUMMARY).read_text())
     assert sc == H.load("thesis-fig19", stop_time=2.0).as_dict()          # every value the run used
 

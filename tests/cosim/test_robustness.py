@@ -9,11 +9,11 @@ import pytest
 
 import orch_helpers as H
 from scara_cosim.controller import variables as controller_vars
-from scara_cosim.cosim import direct
-from scara_cosim.cosim.master import COLUMNS, Master
+from scara_cosim.cosim import direct, runner
+from scara_cosim.cosim.master import Master
 from scara_cosim.fmi_runtime import spec
-from scara_cosim.fmutools.fmu_files import default_paths
 from scara_cosim.plant import dynamics, variables as plant_vars
+from scara_cosim.system.arm import COLUMNS
 
 C = {n: i for i, n in enumerate(COLUMNS)}
 NEW_CONTROLLER = ("payload", "L2", "encoder_counts", "rate_source", "noise_q", "noise_seed", "tau_max1", "tau_max2")
@@ -24,12 +24,29 @@ def fmu_dir(tmp_path_factory):
     return H.built_fmus(tmp_path_factory)
 
 
+class _OneMaster:
+    """One master (cosim/master.py) opened on the arm with all three FMUs and reused for every run, with and
+    without a disturbance (a run uses the instances of its system's components): ``simulate(sc, folder)``."""
+
+    def __init__(self, fmu_dir):
+        self.session = H.make_master(fmu_dir)          # our FMUs filled into each system
+        self.master = Master(self.session.prepare(H.load(None, ["disturbance.kind=step"])), echo=lambda line: None)
+
+    @property
+    def dist(self):
+        return self.master.inst["disturbance"]
+
+    def simulate(self, sc, folder):
+        return runner.simulate(self.session.prepare(sc), folder, self.master)
+
+
 @pytest.fixture(scope="module")
 def master(fmu_dir):
-    paths = default_paths(fmu_dir)
-    with Master(paths["ScaraPlant"], paths["DsmcController"], echo=lambda line: None,
-                disturbance_fmu=paths["TorqueDisturbance"]) as m:
+    m = _OneMaster(fmu_dir)
+    try:
         yield m
+    finally:
+        m.master.close()
 
 
 def _run(master, tmp_path, name, sets, scenario_name=None, stop_time=2.0):

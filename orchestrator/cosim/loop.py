@@ -6,7 +6,9 @@ than the FMUs spend computing (an FMI call into a pythonfmu FMU costs about 1 us
 turned into straight-line code: for each point of the period, in order, the raw FMI calls it makes, with
 their value references, buffers and times bound as local variables; a run of points that do the same
 (the plant's substeps) becomes an inner loop.  Every status is checked: a status above warning ends the
-run through ``fail(component, call, status, time)``.
+run through ``fail(component, call, status, time)``.  The outputs of a component that is not one of our
+models are checked to be finite numbers as they are read, before any input is set from them
+(``not_finite(component, call, time)``); ours refuse to compute a value that is not.
 
 Buffers: one row of doubles holds every column of the result table; each component's Real outputs are
 read straight into its slice of the row, and an input set from outputs that lie side by side in the
@@ -39,6 +41,18 @@ class CallFailed(Exception):
 
 def _fail(index: int, call: str, status: int, time: float) -> None:
     raise CallFailed(index, call, status, time)
+
+
+class NotFinite(Exception):
+    """Component ``index``'s call ``call`` returned an output that is not a finite number at ``time`` [s]."""
+
+    def __init__(self, index: int, call: str, time: float):
+        super().__init__(f"{call} returned a value that is not a finite number")
+        self.index, self.call, self.time = index, call, time
+
+
+def _not_finite(index: int, call: str, time: float) -> None:
+    raise NotFinite(index, call, time)
 
 
 class Calls:
@@ -104,8 +118,8 @@ def _computed(w: "_Writer", system: System, layout: "Layout", t: str, depth: int
 def _compiled(source: str, name: str) -> Any:
     fn = _CACHE.get(source)
     if fn is None:
-        from math import cos
-        scope: Dict[str, Any] = {"cos": cos}
+        from math import cos, isfinite
+        scope: Dict[str, Any] = {"cos": cos, "isfinite": isfinite}
         exec(compile(source, f"<{name}>", "exec"), scope)
         fn = scope[source.split("(", 1)[0].split()[-1]]
         _CACHE[source] = fn
@@ -175,6 +189,7 @@ def build(system: System, plan: Plan, calls: Sequence[Calls], layout: Layout, ro
                 w.bind(f"{name}{i}", flag)
     w.bind("ROW", row)
     w.bind("fail", _fail)
+    w.bind("not_finite", _not_finite)
 
     def call_get(i: int, t: str, depth: int) -> None:
         if i not in layout.outputs:
@@ -182,6 +197,9 @@ def build(system: System, plan: Plan, calls: Sequence[Calls], layout: Layout, ro
         extra = f", NO{i}" if calls[i].fmi3 else ""
         w.line(depth, f"if (st := G{i}(C{i}, VRO{i}, NO{i}, BO{i}{extra})) > 1:")
         w.line(depth + 1, f"fail({i}, {calls[i].names[0]!r}, st, {t})")
+        if not comps[i].ours:
+            w.line(depth, f"if not all(map(isfinite, BO{i})):")
+            w.line(depth + 1, f"not_finite({i}, {calls[i].names[0]!r}, {t})")
 
     def call_step(i: int, ta: str, tb: str, depth: int) -> None:
         extra = f", EV{i}, TE{i}, ER{i}, LT{i}" if calls[i].fmi3 else ""

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import ctypes
 import functools
+import math
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -197,6 +198,8 @@ class _Run:
             return self._ended(True, "completed", stop, "")
         except loop_mod.CallFailed as exc:
             return self._failed(exc.index, exc.call, exc.status, exc.time)
+        except loop_mod.NotFinite as exc:
+            return self._not_finite(exc.index, exc.call, exc.time, layout, row)
         except _InitFailed as exc:
             return self._failed(exc.index, exc.call, exc.status, 0.0)
 
@@ -224,9 +227,12 @@ class _Run:
             self._call(i, "exitInitializationMode", inst.initialised)
             if i in layout.outputs:
                 off, outs = layout.outputs[i]
-                vals = self._call(i, _name(self.files[i], "GetReal"), inst.slave.getReal, list(vr_out[i]))
+                call = _name(self.files[i], "GetReal")
+                vals = self._call(i, call, inst.slave.getReal, list(vr_out[i]))
                 for q, v in enumerate(vals):
                     row[off + q] = v
+                if not comp.ours and not all(map(math.isfinite, vals)):     # as the loop checks them
+                    raise loop_mod.NotFinite(i, call, 0.0)
 
     def _call(self, i: int, call: str, fn: Callable, *args: Any) -> Any:
         try:
@@ -273,6 +279,16 @@ class _Run:
         msg = f"{name} {call} failed at t = {t:.6g} s ({label}){tail}"
         info = self._ended(False, "fmu_error", t, msg)
         info.component, info.call, info.status = name, call, label
+        return info
+
+    def _not_finite(self, i: int, call: str, t: float, layout: loop_mod.Layout, row: Any) -> RunInfo:
+        """The run stopped at an output of component i that is not a finite number (its first such one named)."""
+        off, outs = layout.outputs[i]
+        q = next((q for q in range(len(outs)) if not math.isfinite(row[off + q])), 0)
+        name = self.names[i]
+        msg = f"{name} {call} at t = {t:.6g} s returned {outs[q]} = {row[off + q]!r}: not a finite number"
+        info = self._ended(False, "fmu_error", t, msg)
+        info.component, info.call, info.status = name, call, "not finite"
         return info
 
     def _ended(self, completed: bool, reason: str, t: float, message: str) -> RunInfo:

@@ -1,10 +1,13 @@
-"""Foreign FMUs in the loop (cosim/foreign_master.py, foreign_scenario.py, wiring.py, foreign_results.py).
+"""Foreign FMUs in the loop: one master for any system (cosim/master.py), the scenario's sections
+(system/scenario.py, sections.py), the connections (system/wiring.py), a loop's result table and summary.
 
 The FMUs come from tests/foreign_fmus.py: written without scara_cosim, built at test time (a C PD
 controller compiled against fmpy's FMI headers, FMI 2.0 and 3.0; a pythonfmu PD in degrees and kN.m;
 a pythonfmu textbook arm integrated by RK4; a pythonfmu relay).  What is asserted:
 
-* our own FMUs through the generic master give our master's rows bit for bit (one loop, two masters);
+* our own FMUs given by path are recognised as ours: the arm's result table and summary, bit for bit;
+* our own FMUs given as another tool's (their model descriptions naming another author) run as a loop
+  of foreign FMUs and give our rows bit for bit (one system, two records);
 * the reference columns the master adds equal our controller's own e and q_d (two computations);
 * the C PD and the degree PD (other names, other units, converted) give the same loop;
 * FMI 3.0 and FMI 2.0 builds of the same C controller give the same rows;
@@ -16,20 +19,21 @@ from __future__ import annotations
 
 import json
 import math
+import zipfile
 from pathlib import Path
 
 import foreign_fmus as F
 import numpy as np
 import pytest
 
-from orch_helpers import built_fmus
-from scara_cosim import api
-from scara_cosim.cosim import foreign_master
+from orch_helpers import built_fmus, folder_files
+from scara_cosim import api, cli, engines
+from scara_cosim.cosim import runner
 from scara_cosim.cosim.columns import ColumnStore
-from scara_cosim.cosim.master import COLUMNS, Master
 from scara_cosim.errors import UserError
 from scara_cosim.fmutools.fmu_files import default_paths
-from scara_cosim.system import scenario
+from scara_cosim.system import ours as ours_mod, scenario
+from scara_cosim.system.arm import COLUMNS
 
 needs_gcc = pytest.mark.skipif(F.gcc() is None, reason="gcc is not installed: the C FMUs cannot be compiled")
 
@@ -57,44 +61,106 @@ def _mk(path: Path) -> Path:
     return path
 
 
+def _store(sc: scenario.Scenario) -> ColumnStore:
+    """A store for every column of the system ``sc`` describes, sized for a complete run."""
+    system = engines.system_of(sc)
+    return ColumnStore(("time",) + tuple(c.name for c in system.columns), runner.rows(system))
+
+
 def run(sc: scenario.Scenario, fmu_dir: Path, folder=None):
-    """(summary, columns by name) of ``sc`` through the engine that ``simulate`` picks."""
-    from scara_cosim import engines
-    from scara_cosim.cosim import foreign_results
-    names = foreign_results.column_names(sc) if sc.is_foreign else COLUMNS
-    store = ColumnStore(names, scenario.expected_rows(sc))
+    """(summary, columns by name) of ``sc`` through ``engines.simulate``, our FMUs from ``fmu_dir``."""
+    store = _store(sc)
     summary = engines.simulate(sc, folder, "fmpy", fmu_dir, store=store)
     return summary, store.columns()
 
 
-def ours_run(sc: scenario.Scenario, fmu_dir: Path):
-    paths = default_paths(fmu_dir)
-    dist = paths["TorqueDisturbance"] if sc.disturbance is not None else None
-    store = ColumnStore(COLUMNS, scenario.expected_rows(sc))
-    with Master(paths["ScaraPlant"], paths["DsmcController"], echo=lambda line: None, disturbance_fmu=dist) as m:
-        summary = m.simulate(sc, None, store=store)
+def ours_run(sc: scenario.Scenario, fmu_dir: Path, folder=None):
+    """(summary, columns by name) of ``sc`` through a session on our FMUs in ``fmu_dir``."""
+    store = _store(sc)
+    with engines.Session("fmpy", fmu_dir) as m:
+        summary = m.simulate(sc, folder, store=store)
     return summary, store.columns()
 
 
-# -- one loop, two masters -------------------------------------------------------------------------
+def disguised(fmu: Path, out: Path) -> Path:
+    """A copy of our FMU ``fmu`` whose model description names another author: the same binary and variables,
+    no longer recognised as ours (system/ours.py ``recognise``), so it runs as another tool's FMU."""
+    out.parent.mkdir(parents=True, exist_ok=True)
+    with zipfile.ZipFile(fmu) as src, zipfile.ZipFile(out, "w", zipfile.ZIP_DEFLATED) as dst:
+        for item in src.infolist():
+            data = src.read(item.filename)
+            if item.filename == "modelDescription.xml":
+                text = data.decode("utf-8")
+                mark = f'author="{ours_mod.AUTHOR}"'
+                assert text.count(mark) == 1
+                data = text.replace(mark, 'author="another tool"').encode("utf-8")
+            dst.writestr(item, data)
+    return out
 
-@pytest.mark.parametrize("name,sets", [
+
+@pytest.fixture(scope="module")
+def as_theirs(ours, tmp_path_factory):
+    """Our plant and controller FMUs as another tool's (``disguised``), by model name."""
+    d = tmp_path_factory.mktemp("theirs")
+    paths = default_paths(ours)
+    return {m: disguised(paths[m], d / f"{m}.fmu") for m in ("ScaraPlant", "DsmcController")}
+
+
+def _without_wall_time(summary):
+    return {k: v for k, v in summary.items() if k not in ("wall_time_s", "real_time_factor")}
+
+
+# -- our FMUs given by path: ours; given as another tool's: one loop, two records ----------------------
+
+CASES = pytest.mark.parametrize("name,sets", [
     ("thesis-fig13", []),
     ("thesis-fig25", ["master.algorithm=jacobi"]),
     ("thesis-fig13", ["experiment.plant_substeps=3"]),
     ("robust-step-disturbance", []),
 ])
-def test_our_fmus_as_foreign_ones_give_our_rows_bit_for_bit(ours, name, sets):
-    """DsmcController.fmu and ScaraPlant.fmu handed in as foreign FMUs run through the generic master,
-    which reads their model descriptions: every row equals our master's, bit for bit."""
+
+
+@CASES
+def test_our_fmus_given_by_path_are_ours_bit_for_bit(ours, tmp_path, name, sets):
+    """DsmcController.fmu and ScaraPlant.fmu named by path ([controller] fmu, [plant] fmu) are recognised
+    from their model descriptions as our models: the arm's system, its result table (d1, d2 included) and
+    its summary, equal to the run that leaves the paths out, bit for bit (but the wall time); scenario.toml
+    records the files."""
     paths = default_paths(ours)
     base = scenario.load(name, ["experiment.stop_time=2"] + sets)
-    s0, c0 = ours_run(base, ours)
+    s0, c0 = ours_run(base, ours, tmp_path / "plain")
     data = base.as_dict()            # every value of the scenario, now for the FMUs given by path
-    data["controller"].update(fmu=str(paths["DsmcController"]), sample_period_parameter="Ts")
+    data["controller"]["fmu"] = str(paths["DsmcController"])
     data["plant"]["fmu"] = str(paths["ScaraPlant"])
     sc = scenario.resolve(data)
-    assert sc.foreign.keys() == {"plant", "controller"}
+    assert sc.fmus.keys() == {"plant", "controller"} and not sc.foreign and not sc.is_foreign
+    system = engines.system_of(sc)
+    assert system.record == "arm" and all(c.ours for c in system.components)
+    s1, c1 = run(sc, ours, tmp_path / "by_path")
+    assert c1.keys() == c0.keys() and list(c0) == list(COLUMNS)
+    for col in c0:
+        assert np.array_equal(c0[col], c1[col]), col
+    assert _without_wall_time(s1) == _without_wall_time(s0)
+    assert (tmp_path / "by_path" / "result.csv").read_bytes() == (tmp_path / "plain" / "result.csv").read_bytes()
+    again = scenario.load(str(tmp_path / "by_path" / "scenario.toml"))
+    assert {r: info.path for r, info in again.fmus.items()} == {"plant": paths["ScaraPlant"],
+                                                                "controller": paths["DsmcController"]}
+    assert sc.Ts == base.Ts and s1["rows"] == runner.rows(system)
+
+
+@CASES
+def test_our_fmus_as_another_tools_give_our_rows_bit_for_bit(ours, as_theirs, name, sets):
+    """Our FMUs whose model descriptions name another author run as a loop of foreign FMUs (every value
+    checked against their model descriptions, the connections by name, the controller stepped by
+    sample_period_parameter = "Ts"): every row equals our arm's run, bit for bit."""
+    base = scenario.load(name, ["experiment.stop_time=2"] + sets)
+    s0, c0 = ours_run(base, ours)
+    data = base.as_dict()
+    data["controller"].update(fmu=str(as_theirs["DsmcController"]), sample_period_parameter="Ts")
+    data["plant"]["fmu"] = str(as_theirs["ScaraPlant"])
+    sc = scenario.resolve(data)
+    assert sc.foreign.keys() == {"plant", "controller"} and not sc.fmus
+    assert engines.system_of(sc).record == "loop"
     s1, c1 = run(sc, ours)
     for col in ("time", "q1", "q2", "qd1", "qd2", "tau1", "tau2", "s1", "s2", "e1", "e2"):
         assert np.array_equal(c0[col], c1[col]), col
@@ -105,13 +171,33 @@ def test_our_fmus_as_foreign_ones_give_our_rows_bit_for_bit(ours, name, sets):
     assert s1["sample_period_source"] == "controller.Ts (sample_period_parameter)" and sc.Ts == base.Ts
 
 
-def test_reference_columns_equal_our_controllers_own(ours):
+def test_our_delayed_controller_given_by_path_is_the_run_without_it(ours, tmp_path):
+    """thesis-fig13 with --controller-fmu of our own DsmcController.fmu and controller.delay_fraction = 0.5
+    (t_k + Ts / 2 on the grid) is the run without --controller-fmu, bit for bit: result.csv, summary.json
+    (but the wall time); scenario.toml then records the FMU's path."""
+    fmu = default_paths(ours)["DsmcController"]
+    common = ["run", "thesis-fig13", "--set", "experiment.stop_time=2", "--set", "controller.delay_fraction=0.5",
+              "--fmus", str(ours), "--no-plots", "--quiet"]
+    assert cli.main(common + ["--out", str(tmp_path / "plain")]) == 0
+    assert cli.main(common + ["--controller-fmu", str(fmu), "--out", str(tmp_path / "by_path")]) == 0
+    a, b = tmp_path / "plain", tmp_path / "by_path"
+    assert folder_files(a) == folder_files(b)
+    assert (a / "result.csv").read_bytes() == (b / "result.csv").read_bytes()
+    sa, sb = (json.loads((f / "summary.json").read_text()) for f in (a, b))
+    assert sa["complete"] and sa["rows"] == 2 * 200 + 1           # t_k and t_k + Ts / 2
+    assert _without_wall_time(sa) == _without_wall_time(sb)
+    assert "fmu" not in scenario.load(str(a / "scenario.toml")).as_dict()["controller"]
+    again = scenario.load(str(b / "scenario.toml"))
+    assert again.fmus["controller"].path == fmu and again.controller["delay_fraction"] == 0.5
+    assert again.controller == scenario.load(str(a / "scenario.toml")).controller
+
+
+def test_reference_columns_equal_our_controllers_own(ours, as_theirs):
     """The master computes q_d and e = q - q_d from [reference]; our controller computes them inside the
     FMU from its ref_* parameters: with plant_substeps = 1 under Gauss-Seidel they are the same doubles
     to rounding."""
-    paths = default_paths(ours)
     sc = scenario.load("thesis-fig13", ["experiment.stop_time=2", "controller.sample_period=0.01",
-                                        "reference.omega=1.0"], controller_fmu=paths["DsmcController"])
+                                        "reference.omega=1.0"], controller_fmu=as_theirs["DsmcController"])
     _, c = run(sc, ours)
     assert np.max(np.abs(c["reference.e1"] - c["e1"])) < 1e-13
     assert np.max(np.abs(c["reference.q2_d"] - c["q2_d"])) < 1e-13
@@ -310,11 +396,11 @@ def test_connections_need_a_foreign_fmu_and_our_reference_is_ours():
 # -- faults of foreign FMUs: one line naming the component, the call and the time ---------------------
 
 @pytest.mark.parametrize("kind,pattern", [
-    ("error", r"failed: controller fmi2DoStep failed at t = 0\.05 s \(fmi2DoStep failed with status 3 \(error\)\): "
-              r"\[controller ERROR\] controller fault at t = 0\.05 s"),
+    ("error", r"failed: controller fmi2DoStep failed at t = 0\.05 s \(error\): "
+              r"\[controller ERROR\] controller fault at t = 0\.05 s \(error_time = 0\.05 s\)$"),
     ("nan", r"failed: controller fmi2GetReal at t = 0\.05 s returned tau1 = nan: not a finite number$"),
-    ("raise", r"failed: controller fmi2DoStep failed at t = 0\.05 s .*RaisingController: deliberate fault at "
-              r"t = 0\.05 s"),
+    ("raise", r"failed: controller fmi2DoStep failed at t = 0\.05 s \((error|fatal)\): .*RaisingController: "
+              r"deliberate fault at t = 0\.05 s"),
 ])
 def test_a_failing_foreign_fmu_stops_the_run_with_one_line_and_keeps_the_rows(ours, tmp_path, kind, pattern):
     if kind != "raise" and F.gcc() is None:
@@ -325,19 +411,22 @@ def test_a_failing_foreign_fmu_stops_the_run_with_one_line_and_keeps_the_rows(ou
                      fmus=ours, echo=lambda line: None)
     res = err.value.result
     assert res.summary["complete"] is False and res.summary["stop_reason"] == "fmu_error"
+    assert res.summary["failure"]["component"] == "controller" and res.summary["failure"]["time"] == pytest.approx(0.05)
     assert (tmp_path / "out" / "result.partial.csv").is_file()
     assert not (tmp_path / "out" / "result.csv").exists()
     t = res.data["time"]
     assert t[-1] == pytest.approx(0.05) or t[-1] == pytest.approx(0.04)
 
 
-def test_columns_prefix_a_shared_name(ours):
-    """Where two FMUs share an output name the column is prefixed with the component."""
-    paths = default_paths(ours)
-    sc = scenario.load(None, ["controller.sample_period=0.01"], controller_fmu=paths["DsmcController"])
-    cols, extra = foreign_master.columns(sc)
-    names = [c for _, _, c in cols]
-    assert "q1" in names and "tau1" in names and len(set(names)) == len(names)
+def test_columns_prefix_a_shared_name(as_theirs):
+    """Where a column's name is taken the column is prefixed: the reference columns of a controller that
+    outputs q1_d, e1 itself (ours, as another tool's) are reference.q1_d, ..."""
+    sc = scenario.load(None, ["controller.sample_period=0.01"], controller_fmu=as_theirs["DsmcController"])
+    system = engines.system_of(sc)
+    names = [c.name for c in system.columns]
+    outputs = [c.name for c in system.columns if c.kind == "output"]
+    extra = [c.name for c in system.columns if c.kind in ("reference", "error")]
+    assert "q1" in names and "tau1" in names and "q1_d" in outputs and len(set(names)) == len(names)
     assert extra == ["reference.q1_d", "reference.q2_d", "reference.e1", "reference.e2"]  # ours has q1_d, e1
     assert math.isclose(sc.Ts, 0.01)
 

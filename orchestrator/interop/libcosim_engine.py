@@ -281,7 +281,7 @@ def record(ex: Execution, system: System, timing: ssp.Timing, sink: Callable[[fl
             watched.append((i, slave, vr, timing.every(comp)))
     bufs = [(ctypes.c_double * buf)() for _ in watched]
     near_cols = _near_columns(system)
-    state = {"next": 0, "near": 0.0}
+    state: Dict[str, Any] = {"next": 0, "near": 0.0}
 
     def deliver(upto: int) -> Tuple[bool, float]:
         """Hand steps next .. upto to the sink: (True, t), or (False, t) when it asked to stop."""

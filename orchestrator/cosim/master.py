@@ -19,11 +19,12 @@ from __future__ import annotations
 
 import ctypes
 import functools
+import math
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import FunctionType
-from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
+from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple, cast
 
 from scara_cosim.cosim import formatted_log, loop as loop_mod, plan as plan_mod
 from scara_cosim.cosim.instance import STEPPING, _one_line, _Slave, fresh
@@ -74,7 +75,7 @@ def calls_of(inst: _Slave) -> loop_mod.Calls:
         f3 = s.s
         from fmpy.fmi3 import fmi3Boolean, fmi3Float64
         flags = (fmi3Boolean(), fmi3Boolean(), fmi3Boolean(), fmi3Float64())
-        inst.flags = flags             # alive as long as the instance: fmi3DoStep writes into them
+        inst._flags = flags            # alive as long as the instance: fmi3DoStep writes into them
         return loop_mod.Calls(f3.component, _raw(f3, "fmi3GetFloat64"), _raw(f3, "fmi3SetFloat64"),
                               _raw(f3, "fmi3DoStep"), fmi3=True, flags=tuple(ctypes.byref(x) for x in flags),
                               names=("fmi3GetFloat64", "fmi3SetFloat64", "fmi3DoStep"))
@@ -200,8 +201,7 @@ class _Run:
             fn, binds, values = cached[3]
             loop_mod.rebind(binds, values, system)
             # a sink object's own __call__, bound: calling the object itself goes through its type's slot
-            target: Any = sink
-            push = target.__call__ if isinstance(vars(type(sink)).get("__call__"), FunctionType) else sink
+            push = cast(Any, sink).__call__ if isinstance(vars(type(sink)).get("__call__"), FunctionType) else sink
             every = max(1, n // 200)
             stopped = fn(binds, n, P, push, progress, every, _SIGINT)
             if stopped is not None:
@@ -209,6 +209,8 @@ class _Run:
             return self._ended(True, "completed", stop, "")
         except loop_mod.CallFailed as exc:
             return self._failed(exc.index, exc.call, exc.status, exc.time)
+        except loop_mod.NotFinite as exc:
+            return self._not_finite(exc.index, exc.call, exc.time, layout, row)
         except _InitFailed as exc:
             return self._failed(exc.index, exc.call, exc.status, 0.0)
 
@@ -236,9 +238,12 @@ class _Run:
             self._call(i, "exitInitializationMode", inst.initialised)
             if i in layout.outputs:
                 off, outs = layout.outputs[i]
-                vals = self._call(i, _name(self.files[i], "GetReal"), inst.slave.getReal, list(vr_out[i]))
+                call = _name(self.files[i], "GetReal")
+                vals = self._call(i, call, inst.slave.getReal, list(vr_out[i]))
                 for q, v in enumerate(vals):
                     row[off + q] = v
+                if not comp.ours and not all(map(math.isfinite, vals)):     # as the loop checks them
+                    raise loop_mod.NotFinite(i, call, 0.0)
 
     def _call(self, i: int, call: str, fn: Callable, *args: Any) -> Any:
         try:
@@ -285,6 +290,16 @@ class _Run:
         msg = f"{name} {call} failed at t = {t:.6g} s ({label}){tail}"
         info = self._ended(False, "fmu_error", t, msg)
         info.component, info.call, info.status = name, call, label
+        return info
+
+    def _not_finite(self, i: int, call: str, t: float, layout: loop_mod.Layout, row: Any) -> RunInfo:
+        """The run stopped at an output of component i that is not a finite number (its first such one named)."""
+        off, outs = layout.outputs[i]
+        q = next((q for q in range(len(outs)) if not math.isfinite(row[off + q])), 0)
+        name = self.names[i]
+        msg = f"{name} {call} at t = {t:.6g} s returned {outs[q]} = {row[off + q]!r}: not a finite number"
+        info = self._ended(False, "fmu_error", t, msg)
+        info.component, info.call, info.status = name, call, "not finite"
         return info
 
     def _ended(self, completed: bool, reason: str, t: float, message: str) -> RunInfo:

@@ -100,11 +100,19 @@ def _package(name_or_path: Any) -> Optional[Tuple[Path, Optional[Path]]]:
         import tomllib
         try:
             data = tomllib.loads(p.read_text(encoding="utf-8"))
-        except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
+        except (OSError, ValueError):      # UnicodeDecodeError, TOMLDecodeError, too many digits
             return None                     # scenario.load says what is wrong with it
         if isinstance(data.get("package"), str):
             return (p.parent / data["package"]), p
     return None
+
+
+def _toml_keys(path: Path) -> List[str]:
+    import tomllib
+    try:
+        return list(tomllib.loads(path.read_text(encoding="utf-8")))
+    except (OSError, ValueError):
+        return ["?"]                       # not a roles file: the system file's reader says what is wrong
 
 
 def load_package(path: PathLike, sets: Sequence[str] = (), values: Optional[Mapping[str, Any]] = None,
@@ -112,9 +120,12 @@ def load_package(path: PathLike, sets: Sequence[str] = (), values: Optional[Mapp
     """An SSP package as what runs it: a package of our arm (one of this project's models in it) as its
     Scenario (the scenario that exported it, bit for bit); any other as a System read directly
     (interop/ssp_system.py: nested systems, any number of components, no roles needed)."""
-    from scara_cosim.interop import ssp_scenario, ssp_system
+    from scara_cosim.interop import ssp_options, ssp_scenario, ssp_system
     p = Path(os.fspath(path))
-    if p.suffix.lower() == ".ssp" and system_file is None and not roles and ssp_system.has_our_models(p):
+    beside = ssp_options.beside(p)
+    more = beside.is_file() and set(_toml_keys(beside)) - {"roles"}   # a system file, not our arm's roles file
+    if p.suffix.lower() == ".ssp" and system_file is None and not roles and not more and \
+            ssp_system.has_our_models(p):
         return ssp_scenario.load(p, sets, values)[0]
     return ssp_system.load(p, sets, values, None if system_file is None else Path(os.fspath(system_file)), roles)
 

@@ -278,7 +278,10 @@ class _Reader(Bindings):
         if a.type != b.type and {a.type, b.type} != {"Integer", "Enumeration"}:
             raise self.fail(member, f"{text} joins connectors of types {a.type} and {b.type} (a connection joins "
                                     f"connectors of one type, or Integer and Enumeration)")
-        if "Clock" in (a.type, b.type) or "Binary" in (a.type, b.type) or "String" in (a.type, b.type):
+        if "Clock" in (a.type, b.type):
+            raise self.fail(member, f"{text} is a Clock connection, an SSP 2.0 feature not supported (supported: "
+                                    f"Real, Integer, Boolean and Enumeration connections)")
+        if "Binary" in (a.type, b.type) or "String" in (a.type, b.type):
             raise self.fail(member, f"{text} carries a {a.type}: supported are Real, Integer, Boolean and "
                                     f"Enumeration connections")
         tr = [t for t in c if local(t) not in ("ConnectionGeometry", "Annotations", "Annotation")]

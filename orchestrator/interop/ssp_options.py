@@ -93,7 +93,7 @@ def _split(text: str, comps: Sequence[str], where: str) -> Tuple[str, str]:
 def _parse_value(text: str) -> Any:
     try:
         return tomllib.loads(f"v = {text}")["v"]
-    except tomllib.TOMLDecodeError:
+    except ValueError:
         return text
 
 
@@ -101,7 +101,7 @@ def read_file(path: Path) -> Dict[str, Any]:
     """The tables of a system file; UserError for a file that is not one."""
     try:
         data = tomllib.loads(Path(path).read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
+    except (OSError, ValueError) as exc:            # UnicodeDecodeError, TOMLDecodeError, too many digits
         raise UserError(f"{path}: cannot read the system file ({exc})") from None
     unknown = sorted(set(data) - set(TOP_KEYS))
     if unknown:

@@ -423,3 +423,18 @@ def test_a_sweep_of_the_packages_sample_period_maps_the_analytic_stability_limit
     # each cell's step followed the swept period
     s = ssp_system.load(path, ["controller.Ts=0.05"], whole_stop=True)
     assert s.source.steps["pi"] == (0.05, "controller parameter Ts") and s.stop_time == pytest.approx(6.0)
+
+
+def test_a_system_file_with_more_than_roles_reads_even_a_package_of_our_models_as_a_system(tmp_path):
+    """The dead end of the roles file (it took [roles] only): beside a package holding one of our models,
+    a system.toml with [connections] (or any other key) reads the package as any package."""
+    fmu = P.paper_fmu(tmp_path / "p.fmu", "ScaraPlant", [("q1", "output", "Real", 0.0), ("u", "input", "Real", 0.0)])
+    other = P.paper_fmu(tmp_path / "c.fmu", "C", [("y", "output", "Real", 0.0), ("x", "input", "Real", 0.0)])
+    s = {"name": "s", "elements": [{"component": "arm", "source": "p.fmu"}, {"component": "c", "source": "c.fmu"}]}
+    path = P.write(tmp_path / "ours.ssp", P.ssd(s, stop=0.1, base_step=0.01), {"p.fmu": fmu, "c.fmu": other})
+    (tmp_path / "ours.toml").write_text('[roles]\ncontroller = "c"\n[connections]\n"c.x" = "arm.q1"\n'
+                                        '"arm.u" = "c.y"\n', encoding="utf-8")
+    system = api.load_scenario(str(path))
+    assert [(k.src, k.src_var, k.dst, k.dst_var) for k in system.links] == [("arm", "q1", "c", "x"),
+                                                                           ("c", "y", "arm", "u")]
+    assert system.component("c").role == "controller"

@@ -123,7 +123,8 @@ def load_package(path: PathLike, sets: Sequence[str] = (), values: Optional[Mapp
     from scara_cosim.interop import ssp_options, ssp_scenario, ssp_system
     p = Path(os.fspath(path))
     beside = ssp_options.beside(p)
-    more = beside.is_file() and set(_toml_keys(beside)) - {"roles"}   # a system file, not our arm's roles file
+    keys = set(_toml_keys(beside)) if beside.is_file() else set()
+    more = ssp_options.is_system_file(beside) and keys - {"roles"}   # a system file, not our arm's roles file
     if p.suffix.lower() == ".ssp" and system_file is None and not roles and not more and \
             ssp_system.has_our_models(p):
         return ssp_scenario.load(p, sets, values)[0]

@@ -97,6 +97,17 @@ def _parse_value(text: str) -> Any:
         return text
 
 
+def is_system_file(path: Path) -> bool:
+    """True when ``path`` is a TOML file of system-file keys only (a scenario file beside a package is not)."""
+    if not Path(path).is_file():
+        return False
+    try:
+        data = tomllib.loads(Path(path).read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return True                       # read_file says what is wrong with it
+    return not set(data) - set(TOP_KEYS)
+
+
 def read_file(path: Path) -> Dict[str, Any]:
     """The tables of a system file; UserError for a file that is not one."""
     try:
@@ -113,7 +124,7 @@ def read(package: Path, system_file: Optional[Path], sets: Sequence[str], overri
          roles: Sequence[str], comps: Sequence[str]) -> Options:
     """The options for the package at ``package`` with components ``comps`` (module docstring)."""
     f = Path(system_file) if system_file is not None else beside(package)
-    data = read_file(f) if (system_file is not None or f.is_file()) else {}
+    data = read_file(f) if (system_file is not None or is_system_file(f)) else {}
     o = Options(file=f if data or system_file is not None else None)
     w = str(f)
     for key in ("stop_time", "sample_period"):

@@ -44,7 +44,7 @@ def fmus(tmp_path_factory):
         pytest.skip("gcc is not installed: the C FMUs cannot be compiled")
     d = tmp_path_factory.mktemp("sspsys")
     return {"motor": F.py_dc_motor(d / "m"), "pi": F.c_pi_controller(d / "p", feedthrough=False),
-            "pi_ft": F.c_pi_controller(d / "pf")}
+            "pi_ft": F.c_pi_controller(d / "pf"), "pi_pos": F.c_pi_controller(d / "pp", role="position")}
 
 
 @pytest.fixture(autouse=True)
@@ -116,6 +116,35 @@ def test_gauss_seidel_from_system_toml_passes_the_command_at_once(fmus, tmp_path
     d = run(path).data
     exact = F.motor_loop(T, N + 1)               # the PI first, its command of y(t_k) over [t_k, t_k+1)
     assert np.max(np.abs(d["motor.speed"] - exact["speed"])) <= 1e-8 * max(1.0, np.max(np.abs(exact["speed"])))
+
+
+@needs_gcc
+def test_three_components_at_two_rates_equal_the_exact_cascade(fmus, tmp_path):
+    """A position PI (every 4th step: its osp:StepSizeHint, its Ts bound in the package) over the speed PI
+    over the motor: three components that take inputs; Gauss-Seidel (system.toml) in the data's order
+    gives the exact sampled cascade."""
+    outer = {"component": "outer", "source": "resources/pos.fmu", "hint": 4 * T,
+             "bindings": [P.binding({"Ts": 4 * T})],
+             "connectors": [("measured", "input", "Real", None), ("command", "output", "Real", None)]}
+    inner = dict(PI, connectors=PI["connectors"] + [("reference", "input", "Real", None)])
+    system = {"name": "cascade", "elements": [MOTOR, inner, outer],
+              "connections": [("motor", "speed", "pi", "measured", ""), ("pi", "command", "motor", "voltage", ""),
+                              ("motor", "angle", "outer", "measured", ""),
+                              ("outer", "command", "pi", "reference", "")]}
+    motor = dict(MOTOR, connectors=MOTOR["connectors"] + [("angle", "output", "Real", None)])
+    system["elements"][0] = motor
+    path = P.write(tmp_path / "cascade.ssp", P.ssd(system, stop=2.0, base_step=T),
+                   {"resources/motor.fmu": fmus["motor"], "resources/pi.fmu": fmus["pi_ft"],
+                    "resources/pos.fmu": fmus["pi_pos"]})
+    (tmp_path / "cascade.toml").write_text('algorithm = "gauss-seidel"\n', encoding="utf-8")
+    s = ssp_system.load(path)
+    assert {c.name: c.steps for c in s.components} == {"motor": 4, "pi": 4, "outer": 1} and s.period == 4 * T
+    d = run(path).data
+    n = int(round(2.0 / T))
+    exact = F.motor_loop(T, n + 1, outer={}, ratio=4)
+    for name in ("angle", "speed"):
+        scale = max(1.0, float(np.max(np.abs(exact[name]))))
+        assert np.max(np.abs(d[f"motor.{name}"] - exact[name])) <= 1e-8 * scale, name
 
 
 @needs_gcc

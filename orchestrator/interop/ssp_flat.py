@@ -325,7 +325,8 @@ class _Reader(Bindings):
             return None
         start, (tr, suppress, member), text = driver[key]
         a = self.connector(start[0], start[1], member, text)
-        fo, table = (1.0, 0.0), ()
+        fo: Tuple[float, float] = (1.0, 0.0)
+        table: Tuple[Tuple[Any, Any], ...] = ()
         if tr is not None and local(tr) == "LinearTransformation":
             fo = (float(tr.get("factor", "1.0")), float(tr.get("offset", "0.0")))
         elif tr is not None:

@@ -159,8 +159,9 @@ def refusal(flat: ssp_flat.Flat) -> Optional[str]:
 
 def _link_refusal(flat: ssp_flat.Flat, hop: ssp_flat.Hop, t: str) -> Optional[str]:
     name = f"{hop.dst[0]}.{hop.dst[1]}"
+    src = hop.src or ("", "")
     if t not in RUN_TYPES:
-        return (f"{flat.source.name}: the {t} connection into {name} (from {hop.src[0]}.{hop.src[1]}): the master "
+        return (f"{flat.source.name}: the {t} connection into {name} (from {src[0]}.{src[1]}): the master "
                 f"exchanges Real values only so far")
     if hop.table:
         return f"{flat.source.name}: the mapping transformation into {name}: the master does not apply one yet"
@@ -288,11 +289,11 @@ def _links(flat: ssp_flat.Flat, opts: ssp_options.Options,
     notes: List[str] = []
     links: Dict[Tuple[str, str], Link] = {}
     for hop in flat.hops:
-        dst = by[hop.dst[0]]
+        target = by[hop.dst[0]]
         if hop.src is None:
-            dst.values.setdefault(hop.dst[1], hop.value)
+            target.values.setdefault(hop.dst[1], hop.value)
             continue
-        t = dst.info.variables[hop.dst[1]].type
+        t = target.info.variables[hop.dst[1]].type
         why = _link_refusal(flat, hop, t)
         if why is not None:
             raise UserError(why)

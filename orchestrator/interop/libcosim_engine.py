@@ -227,10 +227,10 @@ def package_refusal(system: System) -> Optional[str]:
     run = system.source
     o = run.options
     if o.connections or o.steps or o.sample_period is not None or o.sample_period_parameter is not None:
-        return (f"{system.name}: --engine libcosim runs the package as libcosim reads it; the connections and steps "
+        return (f"{run.path}: --engine libcosim runs the package as libcosim reads it; the connections and steps "
                 f"given on top of it ({o.file or '--set'}) are ours only: run it with --engine fmpy")
     if any("." in c.name for c in system.components):
-        return (f"{system.name}: libcosim 0.11 reads no nested system (its components need a source): run it "
+        return (f"{run.path}: libcosim 0.11 reads no nested system (its components need a source): run it "
                 f"with --engine fmpy")
     return None
 

@@ -271,6 +271,24 @@ def test_libcosim_runs_the_package_to_the_same_samples(fmus, tmp_path, need_libc
     assert np.max(np.abs(a - b)) <= 1e-9 * np.ptp(b)
 
 
+@needs_gcc
+def test_engine_libcosim_runs_the_package_as_libcosim_reads_it(fmus, tmp_path, need_libcosim, capsys):
+    """--engine libcosim: libcosim reads the package itself, into the same result folder (the same columns
+    and rows); a --set value reaches it as an initial value; a nested package is refused in one line."""
+    path = package(tmp_path, fmus, flat_loop())
+    ours = run(path, None, "pi.kp=50.0").data
+    theirs = run(path, tmp_path / "lc", "pi.kp=50.0", engine="libcosim").data
+    assert list(theirs) == list(ours) and np.array_equal(theirs["time"], ours["time"])
+    for k in ours:
+        assert np.max(np.abs(theirs[k] - ours[k])) <= 1e-9 * max(np.ptp(ours[k]), 1e-300), k
+    assert json.loads((tmp_path / "lc" / "summary.json").read_text())["engine"]["wiring"] == "package"
+    nested = package(tmp_path, fmus, nested_loop(), "nested.ssp")
+    assert main(["run", str(nested), "--engine", "libcosim", "--out", str(tmp_path / "n"), "--quiet"]) == 2
+    assert capsys.readouterr().err.strip() == (f"scara-cosim run: error: {nested}: libcosim 0.11 reads no nested "
+                                               f"system (its components need a source): run it with --engine fmpy")
+    assert not (tmp_path / "n").exists()
+
+
 def test_steps_from_the_annotations_and_the_fmus_default_experiment(tmp_path):
     a = P.paper_fmu(tmp_path / "a.fmu", "A", [("y", "output", "Real", 0.0), ("u", "input", "Real", 0.0)], step=0.004)
     b = P.paper_fmu(tmp_path / "b.fmu", "B", [("y", "output", "Real", 0.0), ("u", "input", "Real", 0.0)], step=0.002)

@@ -136,6 +136,9 @@ def refusal(flat: ssp_flat.Flat) -> Optional[str]:
     for c in flat.components.values():
         md = c.md
         where = f"{flat.source.name}: component {c.name} ({c.member})"
+        if c.implementation not in ("any", "CoSimulation", "ModelExchange"):
+            return (f"{where} asks for implementation {c.implementation!r}: an SSP 2.0 / FMI 3.0 feature not "
+                    f"supported (supported: CoSimulation, ModelExchange, any)")
         cs = md.coSimulation is not None and c.implementation != "ModelExchange"
         if not cs:
             why = "asks for Model Exchange" if c.implementation == "ModelExchange" else "has Model Exchange only"

@@ -51,8 +51,9 @@ def parse_grid(text: str, log_names: Iterable[str] = (), base: Optional[scenario
     section, key = (x.strip() for x in lhs.split(".", 1))
     extra = tuple(base.components) if base is not None else ()
     if section not in ("plant", "controller", "disturbance") + extra:
-        raise UserError(f"--grid {text!r}: only the parameters of plant, controller, disturbance"
-                        f"{''.join(', ' + n for n in extra)} can be swept, not [{section}]")
+        names = ["plant", "controller", "disturbance", *extra]
+        raise UserError(f"--grid {text!r}: only {', '.join(names[:-1])} and {names[-1]} parameters can be swept, "
+                        f"not [{section}]")
     if base is not None and section in base.foreign:
         return _foreign_axis(text, section, key, rhs, log_names, base)
     if section in extra:           # our model in [components.NAME]: the table of its model

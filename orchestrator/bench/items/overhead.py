@@ -122,13 +122,20 @@ def fmu_call_split(sess, sc) -> Tuple[Dict[str, float], Dict[str, int], float]:
         return loop_mod.Calls(c.handle, timed(c.get, get), timed(c.set, set_), timed(c.step, step), fmi3=c.fmi3,
                               flags=c.flags, names=c.names)
 
+    def forget() -> None:            # the master keeps each system's loop: built again with (then without) timers
+        loops = getattr(sess.master, "_loops", None)
+        if loops is not None:
+            loops.clear()
+
     master_mod.calls_of = timed_calls_of
+    forget()
     try:
         t0 = time.perf_counter()
         s = sess.simulate(sc, None)
         wall = time.perf_counter() - t0
     finally:
         master_mod.calls_of = orig
+        forget()
     assert s["complete"], s["message"]
     return inside, calls, wall
 

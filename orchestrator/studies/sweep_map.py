@@ -23,15 +23,27 @@ LIGHT = ["#b7dfb9", "#ffe099", "#f4afae", "#d8d8d8"]    # the same, for cells a 
 ANALYSED = {"controller.Ts", "controller.lambda", "controller.alpha", "controller.gamma", "controller.phi"}
 
 
+def no_prediction(base: Dict, axes: List[Dict]) -> Optional[str]:
+    """Why map.png of a sweep of ``base`` over ``axes`` has no predicted boundary (None: it has one)."""
+    from scara_cosim.analysis import laws
+    if "fmu" in base.get("controller", {}):        # a foreign controller: no analysis of ours describes it
+        return "a foreign controller: no analysis of ours describes it"
+    law = base["controller"].get("law", 0)
+    if laws.law_name(law) not in laws.LINEAR:
+        return f"law {laws.law_name(law)} is not linear: no predicted boundary"
+    if any(a["name"] in ("controller.law", "controller.delay_fraction", "controller.computation_delay")
+           for a in axes):
+        return "the law or the delay is an axis: no one model's boundary"
+    if not any(a["name"] in ANALYSED for a in axes):
+        return "no swept parameter enters the linear models"
+    return None
+
+
 def _predicted(model: str, base: Dict, axes: List[Dict], mesh: Sequence[np.ndarray]) -> Optional[np.ndarray]:
-    """Predicted outcome codes of ``model`` on the mesh, or None when no swept axis enters the linear."""
+    """Predicted outcome codes of ``model`` on the mesh, or None where ``no_prediction`` says why not."""
     from scara_cosim.analysis import laws
     from scara_cosim.controller import variables as controller_vars
-    if "fmu" in base.get("controller", {}):        # a foreign controller: no analysis of ours describes it
-        return None
-    if not any(a["name"] in ANALYSED for a in axes) or any(
-            a["name"] in ("controller.law", "controller.delay_fraction", "controller.computation_delay")
-            for a in axes):
+    if no_prediction(base, axes) is not None:
         return None
     c = base["controller"]
     law, d = c.get("law", 0), controller_vars.delay_fraction({"delay_fraction": 0.0, **c})
@@ -91,8 +103,10 @@ def draw(ax, folder: Path, legend: bool = True, title: Optional[str] = None, sho
         inferred[i] = r.get("status") == "inferred"
     codes, inferred = codes.reshape(shape), inferred.reshape(shape)
     cmap = ListedColormap(COLORS)
+    why_not = no_prediction(meta["scenario"], axes)
+    lines = f"lines: model {model}" if why_not is None else "no predicted lines"
     title = title or f"{meta['scenario']['experiment']['name']}, setup {meta['setup']}, law " \
-            f"{c.get('law', 0)}, d = {c.get('delay_fraction', 0.0):g}: co-simulation outcomes; lines: model {model}"
+            f"{c.get('law', 0)}, d = {c.get('delay_fraction', 0.0):g}: co-simulation outcomes; {lines}"
     ax.set_title(title, fontsize=9)
     x = np.array(axes[0]["values"])
     if len(axes) == 1:
@@ -165,6 +179,9 @@ def draw(ax, folder: Path, legend: bool = True, title: Optional[str] = None, sho
     if pred is not None:
         handles += [plt.Line2D([], [], color="k", ls="--", label=f"{model}: converged | not"),
                     plt.Line2D([], [], color="k", ls="-", label=f"{model}: chattering | diverged")]
+    elif why_not is not None and "not linear" in why_not:     # said on the figure itself, legend or not
+        ax.text(0.02, 0.02, why_not + " (co-simulation only)", transform=ax.transAxes, fontsize=8,
+                bbox={"facecolor": "white", "alpha": 0.85, "edgecolor": "0.6"})
     if not foreign:
         handles += [plt.Line2D([], [], color="k", marker="*", ls="", label="thesis scenarios")]
     if legend:

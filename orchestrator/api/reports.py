@@ -73,7 +73,8 @@ def _frame(rows: Sequence[Mapping[str, object]], columns: Sequence[str]) -> "pan
     try:
         import pandas
     except ImportError:
-        raise ImportError("to_pandas needs pandas: pip install 'scara-cosim[pandas]'") from None
+        from scara_cosim.fmutools import extras
+        raise ImportError(f"to_pandas needs pandas: {extras.install_line('pandas')}") from None
     return pandas.DataFrame([dict(r) for r in rows], columns=list(columns))
 
 

@@ -91,7 +91,8 @@ class Result:
         try:
             import pandas
         except ImportError:
-            raise ImportError("Result.to_pandas needs pandas: pip install 'scara-cosim[pandas]'") from None
+            from scara_cosim.fmutools import extras
+            raise ImportError(f"Result.to_pandas needs pandas: {extras.install_line('pandas')}") from None
         data = self.data
         frame = pandas.DataFrame({k: v for k, v in data.items() if k != "time"},
                                  index=pandas.Index(data["time"], name="time"))

@@ -142,6 +142,9 @@ def simulate(scenario: ScenarioLike = None, *, overrides: Overrides = None, out:
         raise ScenarioError("plots=True writes the figures into the result folder: give out=DIR "
                             "(or draw them with Result.plot)")
     store = _store(sc) if folder is None else None
+    if engine == "model-exchange":
+        from scara_cosim.fmutools import extras
+        extras.require("model-exchange", "the engine 'model-exchange'")
     if sc.fmu_dir is not None and fmus is not None:
         raise ScenarioError(f"fmus={os.fspath(fmus)!r}: the SSP package {sc.source} brings its own FMUs")
     summary = engines.simulate(sc, folder, engine, Path(sc.fmu_dir) if sc.fmu_dir else None if fmus is None

@@ -66,8 +66,9 @@ def _pythonfmu3() -> Tuple[Any, Any]:
         import pythonfmu3
         from pythonfmu3 import FmuBuilder
     except ImportError:
+        from scara_cosim.fmutools import extras
         raise build.BuildError("FMI 3.0 FMUs are built with pythonfmu3, which is not installed: "
-                               "pip install 'scara-cosim[fmi3]' (pythonfmu3" + PYTHONFMU3 + ")") from None
+                               + extras.install_line("fmi3") + " (pythonfmu3" + PYTHONFMU3 + ")") from None
     if not FmuBuilder.has_binary():
         raise build.BuildError(f"pythonfmu3 at {Path(pythonfmu3.__file__).parent} has no FMU binary for this "
                                f"platform (is it a copy bundled in an FMU that was loaded first?): install "

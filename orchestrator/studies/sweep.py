@@ -398,7 +398,8 @@ def run_dask(base, cells: Sequence[Dict[str, Any]], fmus: Tuple[str, str], addre
     try:
         from distributed import Client, as_completed
     except ImportError:
-        raise UserError("--scheduler needs Dask distributed: pip install 'scara-cosim[dask]'") from None
+        from scara_cosim.fmutools import extras
+        raise UserError(f"--scheduler needs Dask distributed: {extras.install_line('dask')}") from None
     try:
         client = Client(address, timeout=20)
     except (OSError, TimeoutError, ValueError) as exc:

@@ -85,7 +85,13 @@ def item_solve_ivp(cfg: Config) -> Dict[str, Any]:
 
     from scara_cosim.cosim import runner
     from scara_cosim.cosim.master import Master
+    from scara_cosim.fmutools import extras
 
+    if "scipy" in extras.missing("bench"):
+        why = f"the solve_ivp loop needs scipy, which is not installed: {extras.install_line('bench')}"
+        return {"item": "solve_ivp", "title": TITLES["solve_ivp"], "skipped": why,
+                "headline": {"label": "solve_ivp / ours", "value": None, "target": ">= 5", "met": None},
+                "tables": [], "notes": [f"skipped: {why}"], "data": {}}
     stop = cfg.pick(20.0, 2.0)
     repeats = cfg.pick(5, 1)
     sc = default_scenario([f"experiment.stop_time={stop!r}"])

@@ -285,8 +285,9 @@ def _check_experiment(sc: Scenario) -> None:
         raise UserError(f"experiment.stop_time / controller.Ts * experiment.plant_substeps = {steps:.3g} "
                         f"plant steps is more than {MAX_STEPS:.0e}: make Ts larger or the run shorter")
     if abs(n - round(n)) > 1e-6 * max(1.0, n):
+        near = sorted({float(f"{k * Ts:.12g}") for k in (max(1, math.floor(n)), math.ceil(n))})
         raise UserError(f"experiment.stop_time = {ex['stop_time']!r} is not a whole number of samples "
-                        f"of {what} = {Ts!r} s")
+                        f"of {what} = {Ts!r} s; the nearest that are: {' or '.join(map(repr, near))} s")
 
 
 def whole_samples(stop_time: float, Ts: float) -> float:

@@ -13,6 +13,7 @@ import warnings
 from pathlib import Path
 from typing import Any, Callable, Dict, List, Mapping, Optional, Sequence, Tuple, Union, cast
 
+from scara_cosim.api import folders
 from scara_cosim.api.reports import BuiltFmus
 from scara_cosim.api.result import Result, SimulationError
 from scara_cosim.cosim import scenario as scenarios
@@ -145,6 +146,9 @@ def simulate(scenario: ScenarioLike = None, *, overrides: Overrides = None, out:
     if engine == "model-exchange":
         from scara_cosim.fmutools import extras
         extras.require("model-exchange", "the engine 'model-exchange'")
+    kind = folders.run_kind(sc, engine)
+    if folder is not None:
+        folders.check_run_folder(folder, kind)
     if sc.fmu_dir is not None and fmus is not None:
         raise ScenarioError(f"fmus={os.fspath(fmus)!r}: the SSP package {sc.source} brings its own FMUs")
     summary = engines.simulate(sc, folder, engine, Path(sc.fmu_dir) if sc.fmu_dir else None if fmus is None
@@ -152,8 +156,9 @@ def simulate(scenario: ScenarioLike = None, *, overrides: Overrides = None, out:
                                progress_bar=progress, quiet=not progress, store=store)
     if stop_rule is not None:
         summary["adaptive_stop"] = stop_rule
-        if folder is not None:
-            results.write_json(folder / results.SUMMARY, summary)
+    summary[folders.KIND_KEY] = kind              # what the run (and its folder) is the result of
+    if folder is not None and (folder / results.SUMMARY).is_file():
+        results.write_json(folder / results.SUMMARY, summary)
     figures: List[Path] = []
     if plots and folder is not None and summary["rows"] > 1:
         from scara_cosim.plots import run_figures

@@ -1,4 +1,4 @@
-"""``scara-cosim run [SCENARIO] [--set SECTION.KEY=VALUE ...] [--out DIR] [--no-plots] [--quiet]``."""
+"""``scara-cosim run [SCENARIO] [--set SECTION.KEY=VALUE ...] [--stop-time T] [--out DIR] [--no-plots] [--quiet]``."""
 from __future__ import annotations
 
 import argparse
@@ -57,7 +57,12 @@ def register(sub) -> None:
     p.add_argument("scenario", nargs="?", metavar="SCENARIO", help="scenario name, .toml path or .ssp package")
     add_set_argument(p, "override one value, e.g. --set controller.lambda=10 --set plant.integrator=1 "
                         "--set master.algorithm=jacobi (repeatable)")
-    p.add_argument("--out", type=Path, metavar="DIR", help="result folder (default: results/<scenario name>/)")
+    p.add_argument("--out", type=Path, metavar="DIR",
+                   help="result folder (default: results/<scenario name>/, with -<engine>, -controller-<FMU>, "
+                        "-plant-<FMU> or -ssp added for another engine, a foreign FMU or an SSP package); a "
+                        "folder that holds another kind of result is refused")
+    p.add_argument("--stop-time", type=float, default=None, metavar="T",
+                   help="simulated time [s], a whole number of samples (the same as --set experiment.stop_time=T)")
     p.add_argument("--no-plots", action="store_true", help="do not write the figures")
     p.add_argument("--quiet", action="store_true", help="print nothing but errors; no progress bar")
     add_fmus_argument(p)
@@ -82,9 +87,11 @@ def register(sub) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from scara_cosim import api
+    from scara_cosim.api import folders
 
-    sc = api.load_scenario(args.scenario, args.sets, controller_fmu=args.controller_fmu, plant_fmu=args.plant_fmu)
-    out = args.out if args.out is not None else Path("results") / sc.name
+    sets = list(args.sets) + ([] if args.stop_time is None else [f"experiment.stop_time={args.stop_time!r}"])
+    sc = api.load_scenario(args.scenario, sets, controller_fmu=args.controller_fmu, plant_fmu=args.plant_fmu)
+    out = args.out if args.out is not None else folders.default_run_folder(sc, args.engine)
     echo = (lambda line: None) if args.quiet else (lambda line: print(line, file=sys.stderr))
     try:
         res = api.simulate(sc, out=out, engine=args.engine, progress=not args.quiet, fmus=args.fmus,

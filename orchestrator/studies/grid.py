@@ -9,6 +9,7 @@ from __future__ import annotations
 import copy
 import math
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any, Dict, Iterable, List, Mapping, Optional, Sequence, Tuple
 
 import numpy as np
@@ -240,3 +241,33 @@ def plan(grids: Sequence[str], log_names: Sequence[str], name: Optional[str], se
     for cell in (make_cells(axes)[0], make_cells(axes)[-1]):
         scenario.resolve(cell_data(base.as_dict(), cell["values"]))
     return axes, base
+
+
+def free_folder(folder: Path) -> Path:
+    """``folder`` itself if it does not exist, else the first of ``folder-2``, ``folder-3``, ... that does not."""
+    folder = Path(folder)
+    candidate, n = folder, 2
+    while candidate.exists():
+        candidate, n = folder.with_name(f"{folder.name}-{n}"), n + 1
+    return candidate
+
+
+def check_folder(folder: Path, meta: str, resume: bool) -> None:
+    """UserError (one line, with a remedy that works) unless ``folder`` may take the sweep whose sweep.json
+    would be ``meta`` (sorted JSON): with ``resume``, the same sweep's folder."""
+    import json
+    if (folder / "summary.json").is_file():
+        raise UserError(f"{folder} holds a run's result (summary.json), not a sweep: give the sweep "
+                        f"another folder, e.g. --out {free_folder(folder)}")
+    try:
+        old: Optional[str] = json.dumps(json.loads((folder / "sweep.json").read_text()), sort_keys=True)
+    except (OSError, ValueError):
+        old = None
+    same, free = old == meta, free_folder(folder)
+    if not resume and same:
+        raise UserError(f"{folder} already holds this sweep: add --resume to complete it, or give "
+                        f"another folder to run it again, e.g. --out {free}")
+    if not same:
+        what = "a sweep with another grid, setup or scenario" if old else "an unreadable sweep.json"
+        raise UserError(f"{folder} holds {what}: give this sweep another folder, e.g. --out {free}"
+                        + (" (--resume completes only the same sweep)" if resume else ""))

@@ -37,7 +37,7 @@ from typing import Any, Callable, Dict, Optional, Sequence, TextIO, Tuple, cast
 from scara_cosim.cosim import scenario
 from scara_cosim.errors import UserError
 from scara_cosim.studies import refine as refine_mod
-from scara_cosim.studies.grid import Axis, cell_data, make_cells
+from scara_cosim.studies.grid import Axis, cell_data, check_folder, make_cells
 
 SWEEP_CSV = "sweep.csv"
 SWEEP_META = "sweep.json"
@@ -220,17 +220,8 @@ class Sweep:
         assert self.folder is not None           # only a sweep with a folder opens one
         runner.prepare_folder(self.folder)
         meta_path, csv_path = self.folder / SWEEP_META, self.folder / SWEEP_CSV
-        if csv_path.exists() or meta_path.exists():
-            if not resume:
-                raise UserError(f"{self.folder} already holds a sweep: add --resume to complete it, "
-                                f"or choose another --out")
-            try:
-                old = json.loads(meta_path.read_text())
-            except (OSError, ValueError):
-                raise UserError(f"{meta_path} is missing or unreadable: cannot resume this sweep") from None
-            if json.dumps(old, sort_keys=True) != json.dumps(_jsonable(self.meta), sort_keys=True):
-                raise UserError(f"--resume: {self.folder} holds a sweep with another grid, setup or "
-                                f"scenario; run the same command as before, or choose another --out")
+        if (self.folder / "summary.json").is_file() or csv_path.exists() or meta_path.exists():
+            check_folder(self.folder, json.dumps(_jsonable(self.meta), sort_keys=True), resume)
             self.done = read_rows(csv_path)
             self._rewrite()          # drop a torn last line, keep one row per cell
         else:

@@ -32,6 +32,8 @@ def _same_run(a, b) -> None:
     sa, sb = dict(a.summary), dict(b.summary)
     for k in ("wall_time_s", "real_time_factor"):
         sa.pop(k), sb.pop(k)
+    kinds = sa.pop("run_kind"), sb.pop("run_kind")           # what each is a run of: the package, or not
+    assert {k: v for k, v in kinds[0].items() if k != "ssp"} == {k: v for k, v in kinds[1].items() if k != "ssp"}
     assert sa == sb
 
 

@@ -285,14 +285,16 @@ def test_interrupted_sweep_resumes_to_the_uninterrupted_table(tmp_path, fmu_dir,
     # the same command without --resume is refused, and writes nothing
     snapshot = files(out)
     code, _, err = run_cli(capsys, args)
-    assert code == 2 and "already holds a sweep: add --resume" in one_line_error(err)
+    assert code == 2 and f"{out} already holds this sweep: add --resume to complete it" in one_line_error(err)
     assert files(out) == snapshot
 
     # --resume with another grid is refused, and writes nothing
     other = argv(out, fmu_dir, ["controller.lambda=2:14:4", GRID_B[1]], LOG_B, SETS_B, "--no-plots", "--resume")
     code, _, err = run_cli(capsys, other)
     assert code == 2
-    assert "--resume" in one_line_error(err) and "another grid" in err
+    assert one_line_error(err) == (f"scara-cosim sweep: error: {out} holds a sweep with another grid, setup or "
+                                   f"scenario: give this sweep another folder, e.g. --out {out}-2 (--resume "
+                                   f"completes only the same sweep)")
     assert files(out) == snapshot
 
     code, stdout, err = run_cli(capsys, args + ["--resume"])
@@ -511,16 +513,36 @@ def test_bad_input_exit_2_one_line_nothing_written(tmp_path, fmu_dir, capsys, mo
     assert not out.exists() and list(cwd.iterdir()) == []
 
 
-def test_existing_sweep_folder_is_refused_without_resume(tmp_path, fmu_dir, capsys):
+def test_existing_sweep_folder_is_refused_with_a_remedy_that_works(tmp_path, fmu_dir, capsys):
     out = tmp_path / "sweep"
     args = argv(out, fmu_dir, ["controller.Ts=0.01:0.02:2"], (), ["experiment.stop_time=0.5"], "--no-plots")
     assert run_cli(capsys, args)[0] == 0
     snapshot = files(out)
-    for again in (args, argv(out, fmu_dir, ["controller.lambda=1:2:2"], (), (), "--no-plots")):
-        code, stdout, err = run_cli(capsys, again)
-        assert code == 2 and stdout == ""
-        assert f"{out} already holds a sweep: add --resume" in one_line_error(err)
-        assert files(out) == snapshot
+    code, stdout, err = run_cli(capsys, args)                       # the same sweep again
+    assert code == 2 and stdout == "" and files(out) == snapshot
+    assert one_line_error(err) == (f"scara-cosim sweep: error: {out} already holds this sweep: add --resume to "
+                                   f"complete it, or give another folder to run it again, e.g. --out {out}-2")
+    assert run_cli(capsys, args + ["--resume"])[0] == 0                # the first remedy: --resume
+    snapshot = files(out)
+    other = ["controller.lambda=1:2:2"]
+    code, stdout, err = run_cli(capsys, argv(out, fmu_dir, other, (), ["experiment.stop_time=0.5"], "--no-plots"))
+    assert code == 2 and stdout == "" and files(out) == snapshot
+    assert one_line_error(err) == (f"scara-cosim sweep: error: {out} holds a sweep with another grid, setup or "
+                                   f"scenario: give this sweep another folder, e.g. --out {out}-2")
+    code, stdout, _ = run_cli(capsys, argv(tmp_path / "sweep-2", fmu_dir, other, (), ["experiment.stop_time=0.5"],
+                                           "--no-plots"))                  # the remedy it gave
+    assert code == 0 and "2 cells: 2 converged" in stdout
+
+
+def test_a_sweep_into_a_run_folder_is_refused(tmp_path, fmu_dir, capsys):
+    run_dir = tmp_path / "run"
+    assert run_cli(capsys, ["run", "--out", str(run_dir), "--fmus", str(fmu_dir), "--stop-time", "0.5", "--quiet",
+                            "--no-plots"])[0] == 0
+    snapshot = files(run_dir)
+    code, _, err = run_cli(capsys, argv(run_dir, fmu_dir, ["controller.Ts=0.01:0.02:2"], (), (), "--no-plots"))
+    assert code == 2 and files(run_dir) == snapshot
+    assert one_line_error(err) == (f"scara-cosim sweep: error: {run_dir} holds a run's result (summary.json), not a "
+                                   f"sweep: give the sweep another folder, e.g. --out {run_dir}-2")
 
 
 # -- (7) sweep.csv's columns, the log grid, map.png -------------------------------------------

@@ -109,7 +109,7 @@ def reproduce(out: Path, stop_time: Optional[float], workers: int, fmus: Tuple[s
     bar = None
     if progress:
         from tqdm.auto import tqdm
-        bar = tqdm(total=len(tasks) + 1, unit="run", desc="reproduce")
+        bar = tqdm(total=len(tasks), unit="run", desc="reproduce")       # the runs; then the energy check
     pool = ProcessPoolExecutor(max_workers=min(workers or (os.cpu_count() or 1), len(tasks)),
                                initializer=_init_worker, initargs=(fmus[0], fmus[1]))
     futs = {}
@@ -133,10 +133,11 @@ def reproduce(out: Path, stop_time: Optional[float], workers: int, fmus: Tuple[s
         raise
     finally:
         pool.shutdown(wait=True, cancel_futures=True)
+    if bar is not None:
+        bar.set_postfix_str("the energy check (Fig. 11)")
     check = energy.energy_check(Path(fmus[0]))
     energy_figure.plot_energy(check, out / "energy.png")
     if bar is not None:
-        bar.update(1)
         bar.close()
     analysis_figures.root_locus(out / "root_locus.png")
     rows = []

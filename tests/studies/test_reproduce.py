@@ -88,3 +88,11 @@ def test_bad_arguments_are_refused(tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--stop-time -1.0 is outside (0, inf) s" in err[0]
     assert not (tmp_path / "r").exists()
+
+
+def test_the_progress_bar_counts_the_runs_the_table_has(tmp_path, capsys):
+    table = __import__("scara_cosim").reproduce(tmp_path / "r", stop_time=1.0, progress=True)
+    err = capsys.readouterr().err
+    assert len(table) == 15
+    assert "15/15" in err and "/16" not in err
+    assert "the energy check (Fig. 11)" in err

@@ -96,7 +96,8 @@ class ReproduceTable(List[ReproduceRow]):
 class SweepTable(List[Dict[str, Any]]):
     """Every cell of a sweep, in cell order, as sweep.csv holds it: ``id``, the swept parameters by
     SECTION.KEY, outcome, max_abs_e_tail [rad], max_abs_s_tail [rad/s], t_diverged [s], wall_time_s [s],
-    stop_time [s], status ("done"/"failed"), attempts, error (None where empty)."""
+    stop_time [s], status ("done", "failed", or "inferred": a cell a refined sweep did not co-simulate),
+    attempts, error (None where empty)."""
 
     def __init__(self, rows: Sequence[Dict[str, Any]], columns: Sequence[str], axes: Sequence["Axis"],
                  setup: str, folder: Optional[Path], counts: Mapping[str, int]) -> None:

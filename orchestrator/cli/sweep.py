@@ -14,7 +14,8 @@ co-simulation classified as 'run' classifies it (converged, chattering,
 diverged). Writes into DIR (default results/sweep-<scenario>-<setup>/):
 
   sweep.csv   one row per cell: the parameters, outcome, tail error and sliding
-              variable, time of divergence, wall time, status (done/failed)
+              variable, time of divergence, wall time, status (done, failed, or
+              inferred: a cell a refined sweep did not co-simulate)
   sweep.json  the grid, setup and base scenario (checked by --resume)
   map.png     the outcomes as a heat map, the analytic stability boundary of the
               setup's model drawn over it, the thesis' scenarios marked

@@ -48,3 +48,57 @@ def test_no_internal_issue_number_in_product_text():
             for ref in internal_references(line):
                 found.append(f"{p.relative_to(ROOT)}:{n}: {ref!r}")
     assert not found, "name the feature, not the issue:\n" + "\n".join(found)
+
+
+# -- the docs speak to users: no working notes, no machine paths (docs/ and README.md) ---------------------
+
+USER_DOCS = ("README.md",)
+# phrases that speak to the authors of a change, not to its users; each is a whole phrase, so that
+# legitimate text (an issue of taste, fmpy issue #690, a determined limit, I/O) never matches
+NOTE_PHRASES = (
+    r"\b(?:in |for |during )?this session\b",
+    r"\bthe session(?:'s)?\b",
+    r"\bthe issue(?:'s)?\b(?! of\b)",
+    r"\b(?:is|are|was|were) mine\b",
+    r"\bthe lead(?:'s)?\b",
+    r"\bthe brief\b",
+    r"\bnote to self\b",
+    r"\b(?:TODO|FIXME|XXX)\b",
+)
+NOTE = re.compile("|".join(NOTE_PHRASES), re.IGNORECASE)
+# a path of one machine: its users' homes, its scratch and work folders (~/.cache/scara-cosim is a documented
+# place, written with ~)
+MACHINE_PATH = re.compile(r"(?<![\w.~-])/(?:work|tmp|root|home|opt|Users|mnt|scratch)/\S*|\b[A-Z]:\\Users\\\S*")
+
+
+def working_notes(text: str):
+    """Each working-note phrase or machine path in ``text``."""
+    return [m.group(0) for m in NOTE.finditer(text)] + [m.group(0) for m in MACHINE_PATH.finditer(text)]
+
+
+def _user_docs():
+    for name in USER_DOCS:
+        yield ROOT / name
+    yield from sorted((ROOT / "docs").rglob("*.md"))
+
+
+def test_the_note_scan_tells_notes_from_user_text():
+    bad = ("The criteria of item 4 are mine, not the issue's: memory flat.  Co-simulated in this session; the "
+           "lead's quiet run decides.  TODO: numbers.  e.g. `/root/.pyenv/versions/3.11.7/lib`, /work/main/x, "
+           "/tmp/site, C:\\Users\\me\\fmus")
+    assert working_notes(bad) == ["are mine", "the issue's", "in this session", "the lead's", "TODO",
+                                  "/root/.pyenv/versions/3.11.7/lib`,", "/work/main/x,", "/tmp/site,",
+                                  "C:\\Users\\me\\fmus"]
+    good = ("An issue of taste; fmpy issue #690 explains it.  The determined limit of I/O.  The result folder "
+            "results/thesis-fig13/, the cache ~/.cache/scara-cosim, the FMUs in fmus/fmi3/, "
+            "LD_PRELOAD=.../libpython3.11.so.1.0, docs/guide/run.md and http://127.0.0.1:8000/work/ are fine.")
+    assert working_notes(good) == []
+
+
+def test_no_working_notes_or_machine_paths_in_the_user_docs():
+    found = []
+    for p in _user_docs():
+        for n, line in enumerate(p.read_text(encoding="utf-8").splitlines(), 1):
+            for hit in working_notes(line):
+                found.append(f"{p.relative_to(ROOT)}:{n}: {hit!r}")
+    assert not found, "speak to users (no working notes, no machine paths):\n" + "\n".join(found)

@@ -2,7 +2,7 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Dict, List, Optional, TypedDict, Union, cast
+from typing import Dict, List, NotRequired, Optional, TypedDict, Union, cast
 
 
 class BaseParameter(TypedDict):
@@ -23,19 +23,17 @@ class BaseParameter(TypedDict):
     within_target: Optional[bool]
 
 
-class _PayloadOptional(TypedDict, total=False):
-    plant: float                    # a simulated run: the plant's payload [kg]
-
-
-class PayloadEstimate(_PayloadOptional):
+class PayloadEstimate(TypedDict):
     """The tip mass [kg] that, with the nominal model's links, explains a, b, d; its standard error,
-    the nominal model's payload, and the chi-square (2 degrees of freedom) of what it leaves."""
+    the nominal model's payload, the chi-square (2 degrees of freedom) of what it leaves, and for a
+    simulated run the plant's payload [kg]."""
 
     estimate: float
     std_error: float
     nominal: float
     chi2: float
     dof: int
+    plant: NotRequired[float]
 
 
 class Identifiability(TypedDict):
@@ -76,13 +74,23 @@ def identify(source: Union[str, Path], out: Union[str, Path, None] = None, *, ba
              window: float = 0.2, skip: float = 1.0) -> IdentifyReport:
     """The arm's base parameters, with standard errors, from a logged run (``scara-cosim identify``).
 
-    ``source``: a result folder of ``simulate``/``run`` (result.csv, scenario.toml) or a CSV with one
-    row per sample; ``out``: the scenario (TOML) whose controller nominal model is the identified one
-    (None: nothing written); ``base``: the scenario it starts from (default: the logged run's; its
-    plant is the logged run's); ``window``: the smoother's window [s]; ``skip``: the start of the log left out [s] (the
-    reaching phase from rest).  Bad input (too few samples, a
-    parameter the run does not excite, missing columns, NaN) raises ScenarioError before anything
-    is written."""
+    Args:
+        source: a result folder of ``simulate``/``run`` (result.csv, scenario.toml) or a CSV with one row
+            per sample.
+        out: the scenario (TOML) to write, whose controller nominal model is the identified one (None:
+            nothing written).
+        base: the scenario it starts from (default: the logged run's; its plant is the logged run's).
+        window: the smoother's window [s].
+        skip: the start of the log left out [s] (the reaching phase from rest).
+
+    Returns:
+        The ``IdentifyReport``: the base parameters a, b, d and the friction with standard errors, the
+        payload estimate [kg], the residuals [N.m] and the scenario written.
+
+    Raises:
+        ScenarioError: too few samples, a parameter the run does not excite, missing columns or NaN
+            (one line), before anything is written.
+    """
     from scara_cosim.studies import identify as identify_mod
     rep = identify_mod.identify(Path(source), None if out is None else Path(out), base, window, skip)
     return cast(IdentifyReport, rep)

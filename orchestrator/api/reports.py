@@ -4,7 +4,7 @@ reproduce tables, the built FMUs.  Reports are plain dicts (TypedDict: typed for
 from __future__ import annotations
 
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Dict, List, Mapping, NamedTuple, Optional, Sequence, TypedDict
+from typing import TYPE_CHECKING, Any, Dict, List, Mapping, NamedTuple, NotRequired, Optional, Sequence, TypedDict
 
 if TYPE_CHECKING:
     import pandas
@@ -42,16 +42,24 @@ class Condition(TypedDict):
 # "lambda" is a Python keyword: the functional form
 AnalysisInputs = TypedDict("AnalysisInputs", {"lambda": float, "Ts": float, "alpha": float,
                                               "gamma": float, "phi": float})
+"""The design analysed: lambda [1/s], Ts [s], alpha [-], gamma [rad/s], phi [rad/s]."""
 
 
-class _AnalysisOptional(TypedDict, total=False):
-    applies: Optional[str]          # with a scenario: the model its setup is (None: none of the three)
-    figures: List[str]              # with plots=DIR: the files written
+class AnalysisReport(TypedDict):
+    """``scara-cosim analyze --json``.
 
-
-class AnalysisReport(_AnalysisOptional):
-    """``scara-cosim analyze --json``: lambda [1/s], Ts [s], alpha [-], gamma, phi [rad/s] in ``inputs``;
-    ``models`` keyed "euler", "zoh", "zoh_delay"; ``conditions`` keyed by the thesis' conditions."""
+    Attributes:
+        beta: the inside-layer gain alpha + gamma / phi [-].
+        lambda_ts: lambda Ts [-].
+        inputs: the design analysed (``AnalysisInputs``: lambda [1/s], Ts [s], alpha [-], gamma, phi [rad/s]).
+        models: per model ("euler", "zoh", "zoh_delay"; "zoh_fractional" at a delay fraction) its inside
+            loop (poles, spectral radius [-], stable, largest stable Ts [s]), its reaching loop and the
+            prediction (converged, chattering or diverged).
+        conditions: the thesis' design conditions, each met or not, with its text.
+        warnings: what the design does that the analysis does not cover.
+        applies: with a scenario: the model its setup is (None: none of the three).
+        figures: with ``plots=DIR``: the files written.
+    """
 
     beta: float
     lambda_ts: float
@@ -59,6 +67,8 @@ class AnalysisReport(_AnalysisOptional):
     models: Dict[str, ModelReport]
     conditions: Dict[str, Condition]
     warnings: List[str]
+    applies: NotRequired[Optional[str]]
+    figures: NotRequired[List[str]]
 
 
 ReproduceRow = TypedDict("ReproduceRow", {
@@ -67,6 +77,11 @@ ReproduceRow = TypedDict("ReproduceRow", {
     "t_diverged": Optional[float], "model": str, "prediction": str, "thesis_outcome": str,
     "thesis_reports": str, "agrees_with_prediction": bool, "agrees_with_thesis": Optional[bool],
     "folder": str})
+"""One row of the thesis' table (table.json): the scenario, its setup (thesis, continuous, delayed), Ts [s],
+lambda [1/s], phi [rad/s], lambda Ts [-], beta [-], the co-simulated outcome, max |e| [rad] and max |s|
+[rad/s] over the tail, the time of divergence [s] (None: none), the model of the setup and its prediction,
+what the thesis reports and whether the run agrees with the prediction and with the thesis, and the run's
+folder."""
 
 
 def _frame(rows: Sequence[Mapping[str, object]], columns: Sequence[str]) -> "pandas.DataFrame":
@@ -94,7 +109,10 @@ class ReproduceTable(List[ReproduceRow]):
 
 
 class SweepTable(List[Dict[str, Any]]):
-    """Every cell of a sweep, in cell order, as sweep.csv holds it: ``id``, the swept parameters by
+    """Every cell of a sweep, in cell order, as sweep.csv holds it; ``.grid(field)`` shapes a field like the
+    grid, ``.counts`` has the cells per outcome, ``.axes`` the grid, ``.folder`` the sweep folder (or None).
+
+    Each row: ``id``, the swept parameters by
     SECTION.KEY, outcome, max_abs_e_tail [rad], max_abs_s_tail [rad/s], t_diverged [s], wall_time_s [s],
     stop_time [s], status ("done", "failed", or "inferred": a cell a refined sweep did not co-simulate),
     attempts, error (None where empty)."""
@@ -120,7 +138,13 @@ class SweepTable(List[Dict[str, Any]]):
 
 
 class BuiltFmus(NamedTuple):
-    """The two FMUs ``build`` wrote."""
+    """The two FMUs ``build`` wrote (TorqueDisturbance.fmu is beside them); unpack it as
+    ``plant, controller = scara_cosim.build()``.
+
+    Attributes:
+        plant: the path of ScaraPlant.fmu.
+        controller: the path of DsmcController.fmu.
+    """
 
     plant: Path
     controller: Path

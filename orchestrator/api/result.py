@@ -18,17 +18,23 @@ FIGURE_NAMES = ("tracking", "errors", "sliding", "torques", "phase", "arm")
 
 
 class Result:
-    """One co-simulation: every column of result.csv, the units, the summary.
+    """One co-simulation (what ``simulate`` returns): every column of result.csv, the units, the summary.
 
-    ``data``     every column by FMI name ("time" [s], "q1" [rad], "tau1" [N.m], ...), one value
-                 per plant communication point (the plant rate, Ts / plant_substeps), as numpy arrays;
-    ``units``    the unit of every column (= units.json);
-    ``summary``  the outcome, tail errors, wall time, GUIDs, versions (= summary.json);
-    ``scenario`` every value the run used; ``folder`` the result folder, or None.
+    Without a folder the columns were kept in memory as the run went; with one they were streamed to
+    result.csv (memory stays flat however long the run) and ``data`` reads that file the first time it
+    is asked for.
 
-    Without a folder the columns were kept in memory as the run went; with one they were
-    streamed to result.csv (memory stays flat however long the run) and ``data`` reads that file
-    the first time it is asked for."""
+    Attributes:
+        data: every column by FMI name ("time" [s], "q1" [rad], "tau1" [N.m], ...), one value per plant
+            communication point (the plant rate, Ts / plant_substeps), as numpy arrays.
+        units: the unit of every column (= units.json).
+        summary: the outcome, tail errors, wall time, GUIDs, versions (= summary.json).
+        scenario: every value the run used (a ``Scenario``).
+        folder: the result folder, or None.
+        figures: the figures written with ``plots=True``.
+        outcome: "converged", "chattering", "diverged", or None for a run that did not finish.
+        complete: True when the run reached its stop time or stopped at a divergence bound.
+    """
 
     def __init__(self, scenario: Scenario, summary: Dict[str, Any], units: Dict[str, str],
                  folder: Optional[Path] = None, columns: Optional[Dict[str, np.ndarray]] = None,
@@ -85,9 +91,14 @@ class Result:
         return text
 
     def to_pandas(self) -> "pandas.DataFrame":
-        """The columns as a pandas DataFrame indexed by time [s] (units in ``DataFrame.attrs["units"]``).
+        """The columns as a pandas DataFrame indexed by time [s].
 
-        Needs pandas: ``pip install 'scara-cosim[pandas]'``."""
+        Returns:
+            The DataFrame; the units are in ``DataFrame.attrs["units"]``.
+
+        Raises:
+            ImportError: pandas is not installed (the extra ``pandas``: ``pip install 'scara-cosim[pandas]'``).
+        """
         try:
             import pandas
         except ImportError:
@@ -100,12 +111,21 @@ class Result:
         return frame
 
     def plot(self, name: Union[str, Sequence[str]] = "tracking") -> "Figure":
-        """A matplotlib Figure: one of the thesis' figures (``FIGURE_NAMES``: "tracking", "errors",
-        "sliding", "torques", "phase", "arm", as ``run`` writes them), or one or more columns
-        against time, e.g. ``plot("q1")`` or ``plot(["tau1", "tau2"])``.
+        """A matplotlib Figure of one of the thesis' figures, or of columns against time.
 
-        The figure is not attached to pyplot (no window, no global state): in Jupyter it shows as
-        the cell's value; elsewhere ``fig.savefig("x.png")``."""
+        The figure is not attached to pyplot (no window, no global state): in Jupyter it shows as the
+        cell's value; elsewhere ``fig.savefig("x.png")``.
+
+        Args:
+            name: one of ``FIGURE_NAMES`` ("tracking", "errors", "sliding", "torques", "phase", "arm", as
+                ``run`` writes them), or one or more columns, e.g. ``"q1"`` or ``["tau1", "tau2"]``.
+
+        Returns:
+            The matplotlib ``Figure``.
+
+        Raises:
+            ScenarioError: a name that is neither a figure nor a column (one line listing both).
+        """
         names = [name] if isinstance(name, str) else list(name)
         if len(names) == 1 and names[0] in FIGURE_NAMES:
             return self._thesis_figure(names[0])

@@ -47,23 +47,36 @@ def _split(overrides: Overrides) -> Tuple[List[str], Optional[Mapping[str, Any]]
 
 
 def available_scenarios() -> List[str]:
-    """Names of the shipped scenarios (``load_scenario`` and ``simulate`` take them)."""
+    """Names of the shipped scenarios.
+
+    Returns:
+        The names ``load_scenario`` and ``simulate`` take, e.g. "thesis-fig13", "robust-payload".
+    """
     return scenarios.available()
 
 
 def load_scenario(name_or_path: ScenarioLike = None, overrides: Overrides = None, *,
                   controller_fmu: Optional[PathLike] = None, plant_fmu: Optional[PathLike] = None) -> Scenario:
-    """A validated scenario: a shipped name (``"thesis-fig25"``, see ``available_scenarios()``), a path
-    to a .toml file, None (thesis-fig13), or a Scenario (checked again, e.g. after editing its dicts).
+    """A validated scenario, every value a run uses (defaults included).
 
-    ``overrides`` maps ``"SECTION.KEY"`` to a value, e.g. ``{"controller.lambda": 10,
-    "plant.integrator": 1}``, checked exactly as ``--set`` is (or give the ``--set`` texts); units are
-    the FMUs' (Ts in s, lambda in 1/s, angles in rad).  Raises ``ScenarioError`` (one line naming the
-    key, the value and what is allowed).
+    Args:
+        name_or_path: a shipped scenario's name (``"thesis-fig25"``; ``available_scenarios()``), a .toml
+            file, an SSP package (.ssp), a ``Scenario`` (checked again, e.g. after editing its dicts), or
+            None (thesis-fig13).
+        overrides: values by ``"SECTION.KEY"``, e.g. ``{"controller.lambda": 10, "plant.integrator": 1}``
+            (or the ``--set`` texts ``["controller.lambda=10"]``), checked exactly as ``--set`` is; in the
+            FMUs' units (Ts [s], lambda [1/s], angles [rad]).
+        controller_fmu: an FMU of another tool as the controller (FMI 2.0 or 3.0 Co-Simulation; a relative
+            path is relative to the working folder); the section's values are checked against its model
+            description (docs/foreign.md).
+        plant_fmu: the same for the plant.
 
-    ``controller_fmu``, ``plant_fmu``: an FMU this project did not build in that role (FMI 2.0 or 3.0
-    Co-Simulation; a relative path is relative to the working folder); its section's values are
-    checked against its model description (README, "Foreign FMUs")."""
+    Returns:
+        The resolved ``Scenario`` (``sc.controller["Ts"]``, ``sc.as_dict()``, ``sc.to_toml()``).
+
+    Raises:
+        ScenarioError: one line naming the key, the value and what is allowed.
+    """
     sets, values = _split(overrides)
     if isinstance(name_or_path, Scenario):
         data = name_or_path.as_dict()
@@ -107,32 +120,39 @@ def simulate(scenario: ScenarioLike = None, *, overrides: Overrides = None, out:
              plant_fmu: Optional[PathLike] = None) -> Result:
     """Co-simulate one scenario (what ``scara-cosim run`` does) and return its ``Result``.
 
-    scenario   a shipped name, a .toml path, a Scenario, or None (thesis-fig13), with ``overrides``
-               as for ``load_scenario``;
-    out        the result folder to write (result.csv, units.json, scenario.toml, summary.json), or
-               None: nothing is written and the columns are kept in memory as the run goes
-               (8 bytes x 20 columns per row: 2001 rows for 20 s at Ts = 0.01 s; a very long run is
-               better streamed to a folder, whose result.csv ``Result.data`` then reads when asked);
-    engine     "fmpy" (this project's master) or "libcosim" (needs libcosimpy; Jacobi-style; it
-               writes its SSP package into a temporary folder, removed after the run) or
-               "model-exchange" (the Model Exchange plant integrated by the master's own solver;
-               ``fmus``: a folder of ``build(fmi_version="3", interface="model-exchange")``);
-    progress   a tqdm.auto progress bar, and a note when the FMUs are (re)built;
-    fmus       a folder with ScaraPlant.fmu and DsmcController.fmu (default: the project's, built
-               when missing or older than their sources);
-    plots      also write the thesis' figures into ``out`` (``Result.figures``);
-    echo       gets scenario warnings ("warning: ...") and FMU messages, one line each (default:
-               ``warnings.warn(ScenarioWarning)`` and the "scara_cosim" logger);
-    adaptive_stop  run at least the scenario's stop time, longer where its predicted loop is slow,
-               up to ``max_stop_time`` [s] (default: 10 x the stop time or 20000 samples, the
-               longer): the sweep's rule (studies/adaptive_stop.py).  The run is the scenario with
-               that experiment.stop_time (scenario.toml, ``Result.scenario``); summary.json's
-               ``adaptive_stop`` records the rule, the scenario's and the used stop time [s];
-    controller_fmu, plant_fmu  an FMU of another tool in that role (as ``load_scenario``).
+    Args:
+        scenario: a shipped name, a .toml path, an SSP package, a ``Scenario``, or None (thesis-fig13).
+        overrides: values by ``"SECTION.KEY"``, as for ``load_scenario``.
+        out: the result folder to write (result.csv, units.json, scenario.toml, summary.json), or None:
+            nothing is written and the columns are kept in memory (8 bytes x 20 columns a row: 2001 rows
+            for 20 s at Ts = 0.01 s; a very long run is better streamed to a folder). A folder that holds
+            another kind of result is refused (docs/guide/run.md, "Where results go").
+        engine: "fmpy" (this project's master), "libcosim" (needs the extra ``interop``; Jacobi-style) or
+            "model-exchange" (the Model Exchange plant integrated by scipy between the samples; needs the
+            extra ``model-exchange``).
+        progress: a tqdm.auto progress bar (it renders in Jupyter too), and a note when the FMUs are
+            (re)built.
+        fmus: a folder with ScaraPlant.fmu and DsmcController.fmu (default: the project's, built when
+            missing or older than their sources).
+        plots: also write the thesis' six figures into ``out`` (``Result.figures``).
+        echo: gets scenario warnings ("warning: ...") and FMU messages, one line each (default:
+            ``warnings.warn(ScenarioWarning)`` and the "scara_cosim" logger).
+        adaptive_stop: run at least the scenario's stop time, longer where its predicted loop is slow
+            (the sweep's rule, studies/adaptive_stop.py); summary.json's ``adaptive_stop`` records it.
+        max_stop_time: with ``adaptive_stop``, the longest stop time [s] (default: 10 x the stop time or
+            20000 samples, the longer).
+        controller_fmu: an FMU of another tool as the controller (as ``load_scenario``).
+        plant_fmu: an FMU of another tool as the plant.
 
-    Raises ScenarioError for bad input (nothing written), SimulationError when an FMU call failed
-    (its ``result`` holds what ran; the folder has result.partial.csv); Ctrl-C (KeyboardInterrupt)
-    leaves result.partial.csv and a summary with "complete": false."""
+    Returns:
+        The run's ``Result``: ``data`` (every column by FMI name), ``units``, ``summary``, ``plot()``.
+
+    Raises:
+        ScenarioError: bad input (one line), before anything is written.
+        SimulationError: an FMU call failed; its ``result`` holds what ran (the folder has
+            result.partial.csv). Ctrl-C (KeyboardInterrupt) leaves result.partial.csv and a summary
+            with "complete": false.
+    """
     from scara_cosim import engines
     from scara_cosim.cosim import results
 
@@ -219,16 +239,24 @@ def _store(sc: Scenario) -> Any:
 
 def build(out: Optional[PathLike] = None, *, standalone_host: bool = False, fmi_version: str = "2",
           verbose: bool = False, interface: str = "co-simulation") -> BuiltFmus:
-    """Build ScaraPlant.fmu and DsmcController.fmu (``scara-cosim build``) and return their two paths
-    (TorqueDisturbance.fmu is written beside them).
+    """Build ScaraPlant.fmu and DsmcController.fmu (``scara-cosim build``), TorqueDisturbance.fmu beside them.
 
-    out        the folder (default: the checkout's fmus/, or the user cache outside a checkout);
-               the same sources always give the same FMUs, byte for byte;
-    standalone_host  Linux: loadable by hosts that are not Python (docs/interop.md);
-    fmi_version  "2" (FMI 2.0, pythonfmu) or "3" (FMI 3.0, needs pythonfmu3: the extra ``fmi3``);
-    verbose    print each FMU built, with its GUID;
-    interface  "co-simulation" (default) or "model-exchange": ScaraPlant as an FMI 3.0 Model Exchange FMU
-               (fmi_version "3"), beside the FMI 3.0 Co-Simulation controller and disturbance."""
+    Args:
+        out: the folder (default: the checkout's fmus/, or the user cache outside a checkout); the same
+            sources always give the same FMUs, byte for byte.
+        standalone_host: Linux: FMUs loadable by hosts that are not Python (docs/interop.md; needs gcc
+            and patchelf).
+        fmi_version: "2" (FMI 2.0, pythonfmu) or "3" (FMI 3.0, pythonfmu3: the extra ``fmi3``).
+        verbose: print each FMU built, with its GUID.
+        interface: "co-simulation" (default) or "model-exchange": ScaraPlant as an FMI 3.0 Model Exchange
+            FMU (fmi_version "3"), beside the FMI 3.0 Co-Simulation controller and disturbance.
+
+    Returns:
+        The paths of the plant and the controller FMU (``BuiltFmus``).
+
+    Raises:
+        ScenarioError: a bad option, or a build that cannot be done here (one line).
+    """
     from scara_cosim.fmutools import build as fmu_build, native_host
 
     if fmi_version not in ("2", "3"):

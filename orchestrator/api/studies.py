@@ -1,5 +1,5 @@
-"""The API's studies: ``analyze`` (the linear analysis), ``sweep`` (a grid of runs), ``reproduce``
-(the thesis' table).  Each returns what the CLI command prints or writes (its JSON or CSV), as
+"""The API's analysis and many-run commands: ``analyze`` (the linear analysis), ``sweep`` (a grid of runs),
+``reproduce`` (the thesis' table).  Each returns what the CLI command prints or writes (its JSON or CSV), as
 Python values; bad input raises ``ScenarioError`` with the CLI's one line, before anything is written.
 """
 from __future__ import annotations
@@ -25,14 +25,34 @@ def analyze(scenario: ScenarioLike = None, *, overrides: Overrides = None, lam: 
             plots: Optional[PathLike] = None, rate_source: Optional[int] = None) -> AnalysisReport:
     """Linear stability of the DSMC loop in the three models: the ``scara-cosim analyze --json`` dict.
 
-    The design values lam [1/s], ts [s], alpha [-], gamma [rad/s] and phi [rad/s] come from the
-    arguments, else from ``scenario`` with ``overrides`` ("applies" then names the model its setup
-    is), else from the controller's defaults (the thesis' Fig. 13 design).  ``law`` ("thesis",
-    "implicit", "predictor" or 0, 1, 2) and ``delay_fraction`` d [-] replace the scenario's (model
-    zoh_fractional is analysed at d; docs/model.md section 2).  ``plots``: a folder for
-    outcome_regions.png, root_locus.png and stability_regions.png (listed under "figures").
-    ``rate_source`` (1, 3; 2 and 4 in their linear region) puts that rate estimator into every model's loop,
-    its parameters from the scenario (``analysis/estimator_loop.py``); None or 0: the measured rates."""
+    The design values come from the arguments, else from ``scenario`` with ``overrides`` (then
+    "applies" names the model its setup is), else from the controller's defaults (the thesis' Fig. 13
+    design).
+
+    Args:
+        scenario: a shipped name, a .toml path, a ``Scenario``, or None.
+        overrides: values by ``"SECTION.KEY"``, as for ``load_scenario``.
+        lam: lambda [1/s].
+        ts: the sampling period Ts [s].
+        alpha: the reaching gain alpha [-], in (0, 2).
+        gamma: gamma [rad/s].
+        phi: the boundary layer phi [rad/s].
+        law: "thesis", "implicit", "predictor", "disturbance-estimate" or 0-3 (super-twisting, 4, is not
+            linear: refused); default the scenario's.
+        delay_fraction: the delay d [-] in [0, 1] of the torque (model zoh_fractional is analysed at d;
+            docs/model.md section 2); default the scenario's.
+        plots: a folder for outcome_regions.png, root_locus.png and stability_regions.png (listed under
+            "figures").
+        rate_source: 1 or 3 (2 and 4 in their linear region): that rate estimator in every model's loop,
+            its parameters from the scenario (analysis/estimator_loop.py); None or 0: the measured rates.
+
+    Returns:
+        The ``AnalysisReport``: per model its poles, spectral radius, stability, largest stable Ts [s] and
+        prediction; the thesis' conditions.
+
+    Raises:
+        ScenarioError: a bad value or law (one line).
+    """
     from scara_cosim.analysis import design, estimator_loop
 
     given = {"lambda": lam, "Ts": ts, "alpha": alpha, "gamma": gamma, "phi": phi}
@@ -110,24 +130,40 @@ def sweep(scenario: Union[str, "os.PathLike[str]", None] = None, *, grid: GridSp
           refine: Optional[int] = None) -> SweepTable:
     """Co-simulate a grid of one or two plant/controller parameters (``scara-cosim sweep``).
 
-    grid       per parameter (START, STOP, COUNT), both ends included, in the parameter's unit:
-               ``{"controller.Ts": (0.005, 0.2, 40), "controller.lambda": (1, 60, 40)}`` (or the
-               ``--grid`` texts); ``log``: the parameters spaced logarithmically;
-    scenario   the base scenario (name or .toml path; None: thesis-fig13) with ``overrides``;
-    setup      "thesis" | "continuous" | "delayed" (orchestrator/cosim/setups.py);
-    out        the sweep folder (sweep.csv, sweep.json; ``resume`` completes an interrupted one), or
-               None: nothing written;
-    workers    local processes (0: all cores), or ``scheduler``: a Dask scheduler address;
-    adaptive_stop  each cell runs at least the scenario's stop time, longer where its predicted loop
-               is slow, up to ``max_stop_time`` [s] (studies/adaptive_stop.py; the stop time used is
-               in each row); False: every cell runs the scenario's stop time;
-    controller_fmu, plant_fmu  an FMU of another tool in that role (as ``simulate``); its parameters
-               (Real, Integer, Boolean) and a foreign controller's ``controller.sample_period`` can be axes.
-    refine     LEVELS: co-simulate a coarse grid (every 2^LEVELS-th point and its lines) and then only
-               where co-simulated outcomes differ; the other cells are inferred (studies/refine.py;
-               column ``cell``: ran | inferred, ``inferred_from``: the ids they come from). None: every cell.
+    Args:
+        scenario: the base scenario (name or .toml path; None: thesis-fig13).
+        grid: per parameter (START, STOP, COUNT), both ends included, in the parameter's unit:
+            ``{"controller.Ts": (0.005, 0.2, 40), "controller.lambda": (1, 60, 40)}`` (or the ``--grid`` texts).
+        log: the parameters spaced logarithmically.
+        overrides: base values by ``"SECTION.KEY"``, as for ``load_scenario``.
+        setup: "thesis" | "continuous" | "delayed" (cosim/setups.py).
+        out: the sweep folder (sweep.csv, sweep.json), or None: nothing written. A folder that holds
+            another sweep or a run is refused with a free folder to give instead.
+        resume: complete the interrupted sweep in ``out`` (the same grid, setup and scenario).
+        workers: local processes (0: all cores).
+        scheduler: a Dask scheduler address (tcp://HOST:PORT; the extra ``dask``) instead of local workers.
+        fmus: a folder with ScaraPlant.fmu and DsmcController.fmu (default: the project's, built when
+            missing or stale).
+        progress: a tqdm.auto progress bar of the cells (it renders in Jupyter too); off by default.
+        reuse: keep each worker's FMU instances from cell to cell (False: instantiate them per cell).
+        adaptive_stop: each cell runs at least the scenario's stop time, longer where its predicted loop
+            is slow (studies/adaptive_stop.py; the stop time used is in each row); False: every cell runs
+            the scenario's stop time.
+        max_stop_time: the longest adaptive stop time of a cell [s] (default: 10 x the scenario's or
+            20000 samples, the longer).
+        controller_fmu: an FMU of another tool as the controller (as ``simulate``); its Real, Integer and
+            Boolean parameters and ``controller.sample_period`` can be axes.
+        plant_fmu: an FMU of another tool as the plant.
+        refine: LEVELS: co-simulate a coarse grid (every 2^LEVELS-th point and its lines) and then only
+            where co-simulated outcomes differ; the other cells are inferred (studies/refine.py; columns
+            ``cell``: ran | inferred, ``inferred_from``). None: every cell.
 
-    Returns every cell in cell order, as sweep.csv holds them (SweepTable)."""
+    Returns:
+        Every cell in cell order, as sweep.csv holds them (``SweepTable``).
+
+    Raises:
+        ScenarioError: a bad grid, option or folder (one line), before any cell runs.
+    """
     from scara_cosim.cosim import setups
     from scara_cosim.fmutools import build as fmu_build
     from scara_cosim.fmutools.fmu_files import default_paths
@@ -167,12 +203,22 @@ def reproduce(out: Optional[PathLike] = None, *, stop_time: Optional[float] = No
               progress: bool = False, fmus: Optional[PathLike] = None) -> ReproduceTable:
     """The thesis' simulation table in three setups, with the analysis beside it (``scara-cosim reproduce``).
 
-    out        the report folder (report.md, report.html, table.csv, table.json, runs/, figures), or
-               None: a temporary folder, removed before this returns;
-    stop_time  simulated time of every run [s] (default: each scenario's, 20 s), rounded up to whole
-               samples; ``workers``: parallel runs (0: all cores).
+    Args:
+        out: the report folder (report.md, report.html, table.csv, table.json, runs/, figures), or None:
+            a temporary folder, removed before this returns.
+        stop_time: simulated time of every run [s] (default: each scenario's, 20 s), rounded up to whole
+            samples; the table's numbers in README hold for 20 s.
+        workers: parallel runs (0: all cores).
+        progress: a tqdm.auto bar of the 15 runs.
+        fmus: a folder with ScaraPlant.fmu and DsmcController.fmu (default: the project's, built when
+            missing or stale).
 
-    Returns the 15 rows of table.json (5 scenarios x 3 setups), with ``.energy`` (the Fig. 11 check)."""
+    Returns:
+        The 15 rows of table.json (5 scenarios x 3 setups), with ``.energy`` (the Fig. 11 check).
+
+    Raises:
+        ScenarioError: a bad option (one line), before the FMUs are built.
+    """
     from scara_cosim.fmutools import build as fmu_build
     from scara_cosim.fmutools.fmu_files import default_paths
     from scara_cosim.studies import reproduce as reproduce_mod, reproduce_report

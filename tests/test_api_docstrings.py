@@ -9,6 +9,7 @@ import griffe
 import pytest
 
 import scara_cosim
+from orch_helpers import ROOT as H_ROOT
 
 with warnings.catch_warnings():
     warnings.simplefilter("ignore")
@@ -48,3 +49,25 @@ def test_every_public_class_and_type_is_described_and_shows_no_private_base(name
     if obj.is_class:
         private = [str(b) for b in obj.bases if str(b).split(".")[-1].startswith("_")]
         assert private == [], f"{name} shows private bases {private}"
+
+
+def _signature(name):
+    import inspect
+    out, star = [], False
+    for p in inspect.signature(getattr(scara_cosim, name)).parameters.values():
+        if p.kind == p.KEYWORD_ONLY and not star:
+            out, star = out + ["*"], True
+        out.append(p.name if p.default is p.empty else f"{p.name}={p.default!r}")
+    return f"{name}({', '.join(out)})"
+
+
+def test_using_the_api_shows_the_signatures_as_they_are():
+    """docs/reference/index.md writes each function's signature out: every one must be today's."""
+    import re
+    text = " ".join((H_ROOT / "docs" / "reference" / "index.md").read_text().split())
+    shown = {m.group(1): m.group(0) for m in re.finditer(r"`(\w+)\((.*?)\)(?: -> [\w ]+)?`", text)
+             if m.group(1) in FUNCTIONS}
+    assert len(shown) >= 14
+    for name, text in shown.items():
+        assert text.strip("`").split(") ->")[0].rstrip(")") + ")" == _signature(name), name
+

@@ -23,7 +23,8 @@ theme:
 plugins:
   - search
   - mkdocs-jupyter:
-      execute: false          # rendered as stored (without outputs); tests/test_notebook.py runs it
+      execute: !ENV [SCARA_COSIM_DOCS_EXECUTE, true]   # run at build time: the page shows its figures (the suite
+                              # builds with it false: tests/test_notebook.py runs the notebook itself)
       include_source: true
   - mkdocstrings:
       default_handler: python

@@ -22,7 +22,8 @@ ROOT = H.ROOT
 
 
 def _mkdocs(args, cwd: Path) -> subprocess.CompletedProcess:
-    env = {**os.environ, "NO_MKDOCS_2_WARNING": "1"}
+    # the notebook is not executed here: tests/test_notebook.py runs it (mkdocs.yml executes it otherwise)
+    env = {**os.environ, "NO_MKDOCS_2_WARNING": "1", "SCARA_COSIM_DOCS_EXECUTE": "false"}
     return subprocess.run([sys.executable, "-m", "mkdocs", *args], cwd=cwd, env=env, capture_output=True, text=True,
                           timeout=600)
 
@@ -55,7 +56,8 @@ def test_the_api_reference_holds_every_export(site):
 
 
 def test_a_broken_link_fails_the_build(tmp_path):
-    rules = yaml.safe_load((ROOT / "mkdocs.yml").read_text())["validation"]
+    from mkdocs.utils.yaml import get_yaml_loader  # mkdocs' own loader: it knows the !ENV tag
+    rules = yaml.load((ROOT / "mkdocs.yml").read_text(), Loader=get_yaml_loader())["validation"]
     (tmp_path / "docs").mkdir()
     (tmp_path / "docs" / "index.md").write_text("# Home\n\nSee [the model](model.md) and [there](#nowhere).\n")
     (tmp_path / "mkdocs.yml").write_text(yaml.safe_dump({"site_name": "t", "strict": True, "validation": rules}))

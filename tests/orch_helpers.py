@@ -135,6 +135,8 @@ BAD = [
     ("set", "experiment.stop_time=1.005", ["experiment.stop_time = 1.005 is not a whole number of samples",
                                            "controller.Ts = 0.01 s"]),
     ("set", "experiment.stop_time=0.005", ["shorter than one sample"]),
+    ("set", "controller.Ts=0.013", ["experiment.stop_time = 20.0 is not a whole number of samples of controller.Ts "
+                                    "= 0.013 s; the nearest that are: 19.994 or 20.007 s"]),
     ("set", "controller.Ts=1e-320", ["is not a finite number of samples"]),
     ("set", "experiment.name=a/b", ["experiment.name = 'a/b' must be"]),
     ("file", "controller = 3\n", ["[controller] must be a table"]),

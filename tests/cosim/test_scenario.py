@@ -121,3 +121,9 @@ def test_bad_scenario_is_one_line_user_error(how, what, fragments, tmp_path):
 def test_folder_as_scenario_is_not_a_file(tmp_path):
     with pytest.raises(UserError, match="is not a file"):
         scenario.load(str(tmp_path))
+
+
+def test_the_stop_times_a_refusal_suggests_are_whole_numbers_of_samples():
+    for stop in (19.994, 20.007):
+        sc = scenario.load(None, ["controller.Ts=0.013", f"experiment.stop_time={stop!r}"])
+        assert sc.experiment["stop_time"] == stop

@@ -33,7 +33,8 @@ PAGES = ["README.md", "docs/getting-started.md", *sorted(str(p.relative_to(H.ROO
                                                      (H.ROOT / "docs" / "guide").glob("*.md")), "docs/foreign.md"]
 MARKER = re.compile(r"<!--\s*docs-test:\s*(not run|smoke)\b(.*?)-->", re.S)
 SHELL = ("scara-cosim", "python", "python3", "pip", "dask", "mkdocs", "source", ".venv/")
-PRODUCERS = ("python examples/pd_controller/build.py", "scara-cosim export-ssp")
+PRODUCERS = ("python examples/pd_controller/build.py", "scara-cosim export-ssp", "scara-cosim study band",
+             "scara-cosim study delay")
 
 
 class Command(NamedTuple):
@@ -185,6 +186,8 @@ def smoke(argv: List[str]) -> List[str]:
         return argv + ["--stop-time", "1"]
     if cmd == "study":
         return argv + STUDY_SMOKE.get(argv[1], [])
+    if cmd == "bench":                      # the items whose packages are optional
+        return argv + ["--only", "solve_ivp,libcosim"]
     return argv
 
 
@@ -238,18 +241,27 @@ def run_one(text: str, mode: str, cwd: Path, fmu_dir: Path) -> Outcome:
     return Outcome(code, out, err)
 
 
-_MADE: Dict[str, Path] = {}
 _DONE: Dict[Tuple[str, str], Tuple[Outcome, Path]] = {}
 
 
-def _produce(cmd: Command, fmu_dir: Path, tmp_path_factory) -> Path:
-    """The folder where the producer ``cmd`` ran (once per process)."""
-    if cmd.text not in _MADE:
-        where = tmp_path_factory.mktemp("made")
-        res = run_one(cmd.text, cmd.mode, where, fmu_dir)
-        assert res.code == 0, f"{cmd.page}:{cmd.line}: {cmd.text}: exit {res.code}\n{res.err[-2000:]}"
-        _MADE[cmd.text] = where
-    return _MADE[cmd.text]
+def _run_cached(cmd: Command, fmu_dir: Path, tmp_path_factory) -> Tuple[Outcome, Path]:
+    """(outcome, the folder it ran in) of ``cmd``, run once per process: the same command on two pages,
+    or a command that a later one reads the output of (``PRODUCERS``), runs once."""
+    key = (cmd.text, cmd.mode)
+    if key not in _DONE:
+        where = tmp_path_factory.mktemp("ran")
+        for other in commands(cmd.page):       # what it reads from an earlier command of its page
+            if other.line >= cmd.line or other.mode == "not run" or not other.text.startswith(PRODUCERS):
+                continue
+            made_res, made = _run_cached(other, fmu_dir, tmp_path_factory)
+            assert made_res.code == 0, f"{other.page}:{other.line}: {other.text}: exit {made_res.code}"
+            for f in [*made.iterdir(), *made.glob("results/*")]:     # what it wrote that cmd names
+                rel = f.relative_to(made)
+                if f.name != "results" and re.search(rf"(?<![\w/.-]){re.escape(str(rel))}(?![\w.-])", cmd.text):
+                    (where / rel).parent.mkdir(parents=True, exist_ok=True)
+                    (shutil.copytree if f.is_dir() else shutil.copy2)(f, where / rel)
+        _DONE[key] = (run_one(cmd.text, cmd.mode, where, fmu_dir), where)
+    return _DONE[key]
 
 
 def _named_paths(cmd: Command) -> List[str]:
@@ -263,20 +275,10 @@ def fmu_dir(tmp_path_factory):
 
 
 @pytest.mark.parametrize("cmd", RUN, ids=[f"{c.page}:{c.line}:{c.text[:60]}" for c in RUN])
-def test_a_documented_command_runs_as_the_page_says(cmd, fmu_dir, tmp_path, tmp_path_factory):
+def test_a_documented_command_runs_as_the_page_says(cmd, fmu_dir, tmp_path_factory):
     if "examples/pd_controller/build.py" in cmd.text and shutil.which("gcc") is None:
         pytest.skip("no gcc: the example FMU cannot be built")
-    for other in commands(cmd.page):
-        if other.line >= cmd.line or other.mode == "not run" or not other.text.startswith(PRODUCERS):
-            continue
-        made = _produce(other, fmu_dir, tmp_path_factory)
-        for f in made.iterdir():
-            if f.is_file() and f.name in cmd.text:
-                shutil.copy2(f, tmp_path / f.name)
-    key = (cmd.text, cmd.mode)               # the same command on two pages runs once per process
-    if key not in _DONE:
-        _DONE[key] = (run_one(cmd.text, cmd.mode, tmp_path, fmu_dir), tmp_path)
-    res, where = _DONE[key]
+    res, where = _run_cached(cmd, fmu_dir, tmp_path_factory)
     assert res.code == 0, f"{cmd.page}:{cmd.line}: {cmd.text}: exit {res.code}\n{res.err[-3000:]}"
     assert "Traceback" not in res.err and "internal error" not in res.err, res.err[-3000:]
     for name in _named_paths(cmd):

@@ -18,6 +18,9 @@ Studies of many co-simulations, each writing its tables and figures into --out D
   delay       each law's limit lambda Ts against the computation delay d (docs/analysis.md)
   chart       a finished band and delay study side by side: choosing a law and Ts
 
+How long each took with its defaults on two cores shared with other work (CPU time in brackets):
+band 3 min (53 s), chattering 52 s (11 s), encoder 41 s (8 s), estimators 2.5 min (58 s),
+delay 7.5 min (3.5 min), chart about a second.
 """
 
 STUDIES = {

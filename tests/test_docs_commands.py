@@ -9,7 +9,8 @@ studies and reproduce run in their smoke form, the same code paths with short ru
 (``smoke()`` below: the options it appends or shrinks); a single run is run as written.  Comments are
 invisible on the site and on GitHub.
 
-Each command is its own test item (parallel-friendly), in a fresh working folder; the FMUs are built
+Each distinct command is its own test item (parallel-friendly; the same command on two pages is one item),
+in a fresh working folder; the FMUs are built
 once per test process and given with ``--fmus`` (the suite never writes into the checkout's fmus/).  A
 command that reads a file an earlier command of its page writes (``PdController.fmu``, ``system.ssp``)
 gets it from that command, run once per process.
@@ -244,29 +245,60 @@ def run_one(text: str, mode: str, cwd: Path, fmu_dir: Path) -> Outcome:
 _DONE: Dict[Tuple[str, str], Tuple[Outcome, Path]] = {}
 
 
+def _named_paths(cmd: Command) -> List[str]:
+    """The files and folders the command's comment says it writes (results/..., *.fmu, *.ssp)."""
+    return [w.rstrip(".,;)") for w in re.findall(r"(?:results/[\w./-]+|\b[\w-]+\.(?:fmu|ssp)\b)", cmd.comment)]
+
+
+def _mentions(text: str, name: str) -> bool:
+    return re.search(rf"(?<![\w/.-]){re.escape(name.rstrip('/'))}(?![\w.-])", text) is not None
+
+
+def producers(cmd: Command) -> List[Command]:
+    """The earlier commands of its page whose output ``cmd`` reads: a ``PRODUCERS`` command whose comment
+    or ``--out`` names a file or folder that ``cmd`` names."""
+    found = []
+    for other in commands(cmd.page):
+        if other.line >= cmd.line or other.mode == "not run" or not other.text.startswith(PRODUCERS):
+            continue
+        words = other.text.split()
+        outs = [words[k + 1] for k, w in enumerate(words[:-1]) if w == "--out"]
+        if any(_mentions(cmd.text, n) for n in _named_paths(other) + outs):
+            found.append(other)
+    return found
+
+
 def _run_cached(cmd: Command, fmu_dir: Path, tmp_path_factory) -> Tuple[Outcome, Path]:
-    """(outcome, the folder it ran in) of ``cmd``, run once per process: the same command on two pages,
-    or a command that a later one reads the output of (``PRODUCERS``), runs once."""
+    """(outcome, the folder it ran in) of ``cmd``, run once per process, after the commands it reads from."""
     key = (cmd.text, cmd.mode)
     if key not in _DONE:
         where = tmp_path_factory.mktemp("ran")
-        for other in commands(cmd.page):       # what it reads from an earlier command of its page
-            if other.line >= cmd.line or other.mode == "not run" or not other.text.startswith(PRODUCERS):
-                continue
+        for other in producers(cmd):
             made_res, made = _run_cached(other, fmu_dir, tmp_path_factory)
             assert made_res.code == 0, f"{other.page}:{other.line}: {other.text}: exit {made_res.code}"
             for f in [*made.iterdir(), *made.glob("results/*")]:     # what it wrote that cmd names
                 rel = f.relative_to(made)
-                if f.name != "results" and re.search(rf"(?<![\w/.-]){re.escape(str(rel))}(?![\w.-])", cmd.text):
+                if f.name != "results" and _mentions(cmd.text, str(rel)):
                     (where / rel).parent.mkdir(parents=True, exist_ok=True)
                     (shutil.copytree if f.is_dir() else shutil.copy2)(f, where / rel)
         _DONE[key] = (run_one(cmd.text, cmd.mode, where, fmu_dir), where)
     return _DONE[key]
 
 
-def _named_paths(cmd: Command) -> List[str]:
-    """The files and folders the command's comment says it writes (results/..., *.fmu, *.ssp)."""
-    return [w.rstrip(".,;)") for w in re.findall(r"(?:results/[\w./-]+|\b[\w-]+\.(?:fmu|ssp)\b)", cmd.comment)]
+# one test item per distinct command (the same command on two pages runs once, in any worker); a command
+# that a later one reads from runs, and is checked, in that one's item
+_READ = {(p.page, p.line) for c in RUN for p in producers(c)}
+ITEMS: Dict[Tuple[str, str], List[Command]] = {}
+for _c in RUN:
+    if (_c.page, _c.line) not in _READ:
+        ITEMS.setdefault((_c.text, _c.mode), []).append(_c)
+
+
+def _check(cmd: Command, res: Outcome, where: Path) -> None:
+    assert res.code == 0, f"{cmd.page}:{cmd.line}: {cmd.text}: exit {res.code}\n{res.err[-3000:]}"
+    assert "Traceback" not in res.err and "internal error" not in res.err, res.err[-3000:]
+    for name in _named_paths(cmd):
+        assert (where / name).exists(), f"{cmd.page}:{cmd.line}: {cmd.text}: the page says it writes {name}"
 
 
 @pytest.fixture(scope="module")
@@ -274,12 +306,20 @@ def fmu_dir(tmp_path_factory):
     return H.built_fmus(tmp_path_factory)
 
 
-@pytest.mark.parametrize("cmd", RUN, ids=[f"{c.page}:{c.line}:{c.text[:60]}" for c in RUN])
-def test_a_documented_command_runs_as_the_page_says(cmd, fmu_dir, tmp_path_factory):
-    if "examples/pd_controller/build.py" in cmd.text and shutil.which("gcc") is None:
+def test_every_command_to_run_is_in_an_item():
+    covered = {(c.page, c.line) for group in ITEMS.values() for c in group}
+    for group in ITEMS.values():
+        covered |= {(p.page, p.line) for c in group for p in producers(c)}
+    assert covered == {(c.page, c.line) for c in RUN}
+
+
+@pytest.mark.parametrize("group", list(ITEMS.values()), ids=[" + ".join(f"{c.page}:{c.line}" for c in g)
+                                                              + f" {g[0].text[:50]}" for g in ITEMS.values()])
+def test_a_documented_command_runs_as_the_page_says(group, fmu_dir, tmp_path_factory):
+    if any("examples/pd_controller/build.py" in c.text for c in group + producers(group[0])) \
+            and shutil.which("gcc") is None:
         pytest.skip("no gcc: the example FMU cannot be built")
-    res, where = _run_cached(cmd, fmu_dir, tmp_path_factory)
-    assert res.code == 0, f"{cmd.page}:{cmd.line}: {cmd.text}: exit {res.code}\n{res.err[-3000:]}"
-    assert "Traceback" not in res.err and "internal error" not in res.err, res.err[-3000:]
-    for name in _named_paths(cmd):
-        assert (where / name).exists(), f"{cmd.page}:{cmd.line}: {cmd.text}: the page says it writes {name}"
+    for cmd in group:
+        for other in producers(cmd):                 # what it reads: run first, and checked here
+            _check(other, *_run_cached(other, fmu_dir, tmp_path_factory))
+        _check(cmd, *_run_cached(cmd, fmu_dir, tmp_path_factory))

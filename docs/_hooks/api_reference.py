@@ -13,7 +13,7 @@ from collections import defaultdict
 MARKER = "<!-- api-reference -->"
 GROUPS = {
     "scara_cosim.api.runs": "Scenarios and runs",
-    "scara_cosim.cosim.scenario": "Scenarios and runs",
+    "scara_cosim.system.scenario": "Scenarios and runs",
     "scara_cosim.errors": "Errors",
     "scara_cosim.api.result": "Results",
     "scara_cosim.api.studies": "Analysis, sweeps and the thesis' table",

@@ -45,7 +45,7 @@ def plain_kind(name: str) -> Dict[str, Any]:
 def default_run_folder(sc: Any, engine: str) -> Path:
     """``results/<scenario>[-<engine>][-controller-<FMU>][-plant-<FMU>][-ssp]``."""
     k = run_kind(sc, engine)
-    name = sc.name + ("" if engine == "fmpy" else f"-{engine}")
+    name = str(sc.name) + ("" if engine == "fmpy" else f"-{engine}")
     for role in ("controller", "plant"):
         if k[role]:
             name += f"-{role}-{Path(k[role]).stem}"

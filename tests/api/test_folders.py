@@ -33,7 +33,9 @@ def run(capsys, *args):
 
 
 def _kind(folder):
-    return json.loads((folder / "summary.json").read_text())[folders.KIND_KEY]
+    """The folder's run kind: summary.json's run_kind, or (absent, a plain run of our FMUs) the plain kind."""
+    summary = json.loads((folder / "summary.json").read_text())
+    return summary.get(folders.KIND_KEY) or folders.plain_kind(summary["scenario"])
 
 
 def test_the_default_folders_name_what_differs(tmp_path, monkeypatch, capsys, fmu_dir, pd_fmu):

@@ -127,7 +127,8 @@ def test_run_after_reset_equals_fresh_run(tmp_path, fmu_dir):
         m.simulate(a, tmp_path / "r1")
         m.simulate(b, tmp_path / "r2")
         m.simulate(a, tmp_path / "r3")
-        assert m.plant is not None and m.plant.alive     # the same instances were reset, not remade
+        plant = m.master.inst["plant"]
+        assert plant is not None and plant.alive         # the same instances were reset, not remade
     fa = (tmp_path / "fresh_a" / "result.csv").read_bytes()
     fb = (tmp_path / "fresh_b" / "result.csv").read_bytes()
     assert fa != fb
@@ -141,9 +142,9 @@ def test_reused_master_keeps_instances(tmp_path, fmu_dir):
     sc = H.load(None, [], 0.1)
     with H.make_master(fmu_dir) as m:
         m.simulate(sc, None)
-        plant, ctrl = m.plant, m.ctrl
+        plant, ctrl = m.master.inst["plant"], m.master.inst["controller"]
         m.simulate(sc, None)
-        assert m.plant is plant and m.ctrl is ctrl
+        assert m.master.inst["plant"] is plant and m.master.inst["controller"] is ctrl
 
 
 def test_run_after_fmu_error_equals_fresh_run(tmp_path, fmu_dir):
@@ -168,19 +169,17 @@ def test_fmu_messages_are_attributed_and_survive_other_masters(fmu_dir):
     not the end of the test session."""
     code = textwrap.dedent(f"""
         import gc, sys
+        from scara_cosim import engines
         from scara_cosim.system import scenario
         from scara_cosim.cosim.master import Master
-        from scara_cosim.fmutools.fmu_files import default_paths
-        p = default_paths({str(fmu_dir)!r})
-        mk = lambda: Master(p["ScaraPlant"], p["DsmcController"], echo=lambda line: None)
+        sc = scenario.load(None, ["experiment.stop_time=0.1", "plant.rtol=1e-300", "plant.atol=1e-300"])
+        system = engines.Session("fmpy", {str(fmu_dir)!r}).prepare(sc)
+        mk = lambda: Master(system, echo=lambda line: None)
         a = mk()
-        a._fresh_instances()
         b = mk()
-        b._fresh_instances()
         b.close(); del b; gc.collect()
         junk = [bytearray(1000) for _ in range(20000)]
-        sc = scenario.load(None, ["experiment.stop_time=0.1", "plant.rtol=1e-300", "plant.atol=1e-300"])
-        info = a.run(sc, lambda t, y, u: True)
+        info = a.run(system, lambda t, row: True)
         print(info.stop_reason)
         print(info.message)
     """)
@@ -220,9 +219,10 @@ def test_fatal_instance_is_never_called_again_and_the_master_recovers(tmp_path, 
             s = m.simulate(bad, tmp_path / f"bad{i}")
             assert s["stop_reason"] == "fmu_error" and s["complete"] is False
             assert "[controller FATAL]" in s["message"] and "controller.lambda = -5.0" in s["message"]
-            assert not m.ctrl.alive
-            fatal.append(m.ctrl.slave)
-            healthy.append(m.plant.slave)
+            ctrl, plant = m.master.inst["controller"], m.master.inst["plant"]
+            assert not ctrl.alive
+            fatal.append(ctrl.slave)
+            healthy.append(plant.slave)
         m.simulate(good, tmp_path / "after")
     assert len({id(x) for x in fatal}) == 3     # a new controller instance for every run
     assert [name for obj, name in calls if any(obj is f for f in fatal)] == []

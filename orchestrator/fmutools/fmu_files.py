@@ -147,21 +147,23 @@ def default_paths(fmu_dir: Optional[Path] = None) -> Dict[str, Path]:
     return {m: d / f"{m}.fmu" for m in build.MODELS}
 
 
-def open_foreign(path: Path, role: str) -> FmuFile:
-    """Read and extract any FMI 2.0 or 3.0 Co-Simulation FMU (``role`` names it in messages): the
-    archive must hold a binary for this platform, and a pythonfmu FMU its class (see
-    ``_archive_problem``: pythonfmu's binary crashes the host when it is missing)."""
+def open_foreign(path: Path, role: str, interface: str = "cs") -> FmuFile:
+    """Read and extract any FMI 1.0, 2.0 or 3.0 Co-Simulation FMU (``interface`` "me": an FMI 2.0 or 3.0 Model
+    Exchange FMU; ``role`` names it in messages): the archive must hold a binary for this platform
+    (binaries/<platform>/: linux64 for FMI 1.0 and 2.0, x86_64-linux for 3.0, as fmpy loads them), and a
+    pythonfmu FMU its class (see ``_archive_problem``: pythonfmu's binary crashes the host when it is missing)."""
     import pythonfmu  # noqa: F401   (the installed package first: see open_fmu)
     from fmpy import platform, platform_tuple, sharedLibraryExtension
 
     from scara_cosim.fmutools import foreign, pythonfmu_exit
     pythonfmu_exit.install()
-    info = foreign.describe(path, role)
+    info = foreign.describe(path, role, interface)
     md_path = Path(path)
     from fmpy import read_model_description
     md = read_model_description(str(md_path))
     folder = platform_tuple if md.fmiVersion.startswith("3.") else platform
-    binary = f"binaries/{folder}/{md.coSimulation.modelIdentifier}{sharedLibraryExtension}"
+    kind = md.modelExchange if interface == "me" else md.coSimulation
+    binary = f"binaries/{folder}/{kind.modelIdentifier}{sharedLibraryExtension}"
     with zipfile.ZipFile(md_path) as zf:
         names = set(zf.namelist())
     if binary not in names:
@@ -173,7 +175,7 @@ def open_foreign(path: Path, role: str) -> FmuFile:
         if problem:
             raise UserError(f"{role} FMU {md_path} is incomplete: {problem}")
     try:
-        unzipdir = _extract_cached(md_path, f"foreign-{md.coSimulation.modelIdentifier}")
+        unzipdir = _extract_cached(md_path, f"foreign-{kind.modelIdentifier}")
     except (zipfile.BadZipFile, OSError) as exc:
         raise UserError(f"{role} FMU {md_path} cannot be extracted: {exc}") from None
     return FmuFile(md_path, md, unzipdir, {v.name: v for v in md.modelVariables})

@@ -11,6 +11,7 @@ from __future__ import annotations
 import difflib
 import hashlib
 import math
+import xml.etree.ElementTree as ET
 import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -122,17 +123,22 @@ def _start(kind: str, raw: Any) -> Any:
     return raw
 
 
-_CACHE: Dict[Tuple[str, float, int], FmuInfo] = {}
+_CACHE: Dict[Tuple[str, float, int, str], FmuInfo] = {}
 
 
-def describe(path: Path, role: str = "FMU") -> FmuInfo:
-    """Read ``path``'s model description (cached by path, mtime and size); UserError when it is not a
-    usable FMI 2.0 or 3.0 Co-Simulation FMU for this platform."""
+def describe(path: Path, role: str = "FMU", interface: str = "cs") -> FmuInfo:
+    """Read ``path``'s model description (cached by path, mtime, size and interface); UserError when it is
+    not a usable FMU of ``interface``: "cs" an FMI 1.0, 2.0 or 3.0 Co-Simulation FMU, "me" an FMI 2.0 or 3.0
+    Model Exchange FMU (integrated by the master).
+
+    FMI 1.0 names are mapped as fmpy maps them (a variable of variability "parameter" is a parameter,
+    "internal" is local); an output's DirectDependency lists the inputs it depends on (none given: all),
+    and Capabilities canHandleVariableCommunicationStepSize is read from the Implementation element."""
     path = Path(path)
     if not path.is_file():
         raise UserError(f"{role} FMU {path} {'is not a file' if path.exists() else 'does not exist'}")
     st = path.stat()
-    key = (str(path.resolve()), st.st_mtime, st.st_size)
+    key = (str(path.resolve()), st.st_mtime, st.st_size, interface)
     if key in _CACHE:
         return _CACHE[key]
     from fmpy import read_model_description
@@ -142,9 +148,14 @@ def describe(path: Path, role: str = "FMU") -> FmuInfo:
         raise UserError(f"{role} FMU {path} is not an FMU archive (not a zip file, or truncated)") from None
     except Exception as exc:      # fmpy raises plain exceptions for a missing or invalid XML
         raise UserError(f"{role} FMU {path} has no valid modelDescription.xml: {' '.join(str(exc).split())}") from None
-    if md.fmiVersion not in ("2.0", "3.0"):
-        raise UserError(f"{role} FMU {path} is FMI {md.fmiVersion}: only FMI 2.0 and 3.0 are supported")
-    if md.coSimulation is None:
+    if interface == "me":
+        if md.fmiVersion not in ("2.0", "3.0") or md.modelExchange is None:
+            what = "FMI 1.0" if md.fmiVersion == "1.0" else "not a Model Exchange FMU"
+            raise UserError(f"{role} FMU {path} is {what}: a Model Exchange component must be an FMI 2.0 or 3.0 "
+                            f"Model Exchange FMU")
+    elif md.fmiVersion not in ("1.0", "2.0", "3.0"):
+        raise UserError(f"{role} FMU {path} is FMI {md.fmiVersion}: only FMI 1.0, 2.0 and 3.0 are supported")
+    elif md.coSimulation is None:
         kinds = "Model Exchange" if md.modelExchange is not None else "no"
         raise UserError(f"{role} FMU {path} has {kinds} interface but not Co-Simulation: only Co-Simulation "
                         f"FMUs can stand in the loop")
@@ -174,14 +185,32 @@ def describe(path: Path, role: str = "FMU") -> FmuInfo:
     step = _float(md.defaultExperiment.stepSize) if md.defaultExperiment is not None else None
     with zipfile.ZipFile(path) as zf:
         names = set(zf.namelist())
+        root = ET.fromstring(zf.read("modelDescription.xml")) if md.fmiVersion == "1.0" else None
     tool = md.generationTool or ""
     cs = md.coSimulation
+    variable_step = bool(getattr(cs, "canHandleVariableCommunicationStepSize", True))
+    if root is not None:
+        feed, variable_step = _fmi1_structure(root)
     info = FmuInfo(path, sha256(path), md.fmiVersion, md.modelName, md.guid or md.instantiationToken or "",
                    tool, variables, step if step and step > 0 else None, feed,
                    pythonfmu="resources/slavemodule.txt" in names, author=md.author or "",
-                   variable_step=bool(getattr(cs, "canHandleVariableCommunicationStepSize", True)))
+                   variable_step=variable_step)
     _CACHE[key] = info
     return info
+
+
+def _fmi1_structure(root: ET.Element) -> Tuple[Dict[str, Optional[List[str]]], bool]:
+    """(output -> the inputs it depends on (None: all), canHandleVariableCommunicationStepSize) of an FMI 1.0
+    model description: its outputs' DirectDependency elements and its Implementation's Capabilities."""
+    feed: Dict[str, Optional[List[str]]] = {}
+    for sv in root.iter("ScalarVariable"):
+        if sv.get("causality") != "output":
+            continue
+        dd = sv.find("DirectDependency")
+        feed[str(sv.get("name"))] = None if dd is None else [str(n.text or "").strip() for n in dd.findall("Name")]
+    caps = root.find("Implementation/*/Capabilities")
+    flag = caps.get("canHandleVariableCommunicationStepSize", "false") if caps is not None else "false"
+    return feed, flag.strip().lower() in ("true", "1")
 
 
 def did_you_mean(word: str, options: List[str]) -> str:

@@ -377,13 +377,21 @@ def enumerations(system: System) -> Dict[str, List[str]]:
 
 def check(system: System) -> None:
     """UserError when libcosim cannot run ``system`` here: no libcosimpy, steps not in whole nanoseconds, an FMU
-    that is not FMI 2.0, an Enumeration parameter set away from its start value (see ``enumerations``)."""
+    that is not FMI 2.0, a column or link of a value that is not Real, an Enumeration parameter set away from its
+    start value (see ``enumerations``)."""
     _require()
     ssp.timing(system)
     for c in system.components:
         problem = ssp.fmi2_problem(c.info.path, c.info.fmi_version, c.info.model_name, "libcosim 0.11")
         if problem:              # the refusal of LibcosimMaster (ssp.require_fmi2), before anything is opened
             raise UserError(problem)
+    for what, comp, var in ([("column", col.component, col.variable) for col in system.columns
+                              if col.kind == "output"]
+                             + [("link", k.src, k.src_var) for k in system.links]):
+        v = system.component(str(comp)).info.variables.get(str(var))
+        if v is not None and (v.type != "Real" or v.raw not in ("", "Real", "Float64")):
+            raise UserError(f"{comp}.{var} is {v.raw or v.type} (a {what} of the system): the libcosim engine "
+                            f"records and links Real values only; run with --engine fmpy")
     for name, enums in enumerations(system).items():
         c = system.component(name)
         for var in enums:

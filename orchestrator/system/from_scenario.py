@@ -11,13 +11,13 @@ Initialisation and steps go disturbance, plant, controller; under Gauss-Seidel t
 plant's outputs at a sample instant before the plant takes its torques.
 
 The columns: for our arm (our plant under our controller) the arm's table, time, the plant's outputs, the
-controller's, the disturbance torques d1, d2 (0 without a disturbance); otherwise every Real output of
-every component (``component.name`` where two share a name), and, under a controller of another tool, the
-reference and the tracking error it is judged on (q1_d, q2_d, e1, e2).
+controller's, the disturbance torques d1, d2 (0 without a disturbance); otherwise every output of every
+component (``loop_columns``: its Real outputs, then its Integer, Boolean and Enumeration ones), and, under
+a controller of another tool, the reference and the tracking error it is judged on (q1_d, q2_d, e1, e2).
 """
 from __future__ import annotations
 
-from typing import Any, Dict, List, Tuple
+from typing import Any, Dict, List, Sequence, Tuple
 
 from scara_cosim.fmutools.foreign import to_si
 from scara_cosim.system import ours
@@ -100,11 +100,7 @@ def _columns(sc: Any, comps: List[Component], outcome: Outcome) -> Tuple[Column,
             cols.append(Column(n, "output", "disturbance", n, unit.name if unit else "") if "disturbance" in by
                         else Column(n, "constant", None, None, unit.name if unit else "", 0.0))
         return tuple(cols)
-    outs = [(c.name, n) for c in comps for n in c.output_names()]
-    count: Dict[str, int] = {}
-    for _, n in outs:
-        count[n] = count.get(n, 0) + 1
-    cols = [Column(f"{c}.{n}" if count[n] > 1 else n, "output", c, n, units[c][n]) for c, n in outs]
+    cols = list(loop_columns(comps))
     if outcome.rule == "tracking":
         taken = {col.name for col in cols}
         if sc.outcome is not None and sc.outcome.get("tracked"):
@@ -121,6 +117,25 @@ def _columns(sc: Any, comps: List[Component], outcome: Outcome) -> Tuple[Column,
             cols.append(Column(name if name not in taken else f"reference.{name}", "error", None, None,
                                units_of[q], index=q))
     return tuple(cols)
+
+
+def loop_columns(comps: Sequence[Component]) -> Tuple[Column, ...]:
+    """The output columns of a loop: of each component, in order, its Real outputs, then its Integer, Boolean
+    and Enumeration outputs (recorded as doubles), each named ``variable`` or, where two components share the
+    name, ``component.variable``.  Our plant's derivative counter (``ours.counter``) is no signal: it is
+    summary.json's ``n_deriv``, not a column."""
+    outs = []
+    for c in comps:
+        skip = ours.counter(c.info.model_name) if c.ours else None
+        outs += [(c, n) for n in c.output_names() + c.other_output_names() if n != skip]
+    count: Dict[str, int] = {}
+    for _, n in outs:
+        count[n] = count.get(n, 0) + 1
+    out = []
+    for c, n in outs:
+        unit = c.info.variables[n].unit
+        out.append(Column(f"{c.name}.{n}" if count[n] > 1 else n, "output", c.name, n, unit.name if unit else ""))
+    return tuple(out)
 
 
 def _arm(sc: Any, comps: List[Component]) -> bool:

@@ -28,6 +28,7 @@ from typing import Any, Dict, List, Optional, Tuple
 from scara_cosim.fmutools.foreign import FmuInfo
 
 ALGORITHMS = ("gauss-seidel", "jacobi")
+KINDS = ("Real", "Integer", "Boolean", "Enumeration")     # the kinds of values links carry
 INTERFACES = ("cs", "me")
 RULES = ("sliding", "tracking", "none")
 
@@ -67,6 +68,13 @@ class Component:
         """Its Real (double) outputs, in model description order."""
         return [v.name for v in self.info.variables.values()
                 if v.causality == "output" and v.type == "Real" and v.raw in ("", "Real", "Float64")]
+
+    def other_output_names(self) -> List[str]:
+        """Its outputs that are not Real (double) values but can be recorded and linked: Integer, Boolean,
+        Enumeration and FMI 3.0's Float32, in model description order."""
+        real = set(self.output_names())
+        return [v.name for v in self.info.variables.values() if v.causality == "output" and v.name not in real
+                and v.type in KINDS]
 
 
 @dataclass(frozen=True)
@@ -152,6 +160,14 @@ class System:
     notes: List[str] = field(default_factory=list)
     source: Any = None                         # what it was read from (a Scenario, a package), for the record
 
+    def __post_init__(self) -> None:
+        by = {c.name: c for c in self.components}
+        for k in self.links:
+            why = link_problem(by, k)
+            if why is not None:
+                from scara_cosim.errors import UserError
+                raise UserError(f"{self.name}: link {k.src}.{k.src_var} -> {k.dst}.{k.dst_var}: {why}")
+
     @property
     def n_periods(self) -> int:
         """Periods from 0 to the stop time."""
@@ -207,3 +223,31 @@ def default_order(components: Tuple[Component, ...], links: Tuple[Link, ...]) ->
         out.append(pick)
         left.remove(pick)
     return tuple(out)
+
+
+def link_problem(components: Dict[str, Component], link: Link) -> Optional[str]:
+    """Why ``link`` cannot carry its value (None: it can).  A link joins a Real to a Real, an Integer or an
+    Enumeration to an Integer or an Enumeration (SSP: Enumeration <-> Integer), a Boolean to a Boolean; a
+    transform (factor, offset) needs Real ends.  Ends whose variables the components' descriptions do not
+    list are left to the wiring's checks."""
+    src, dst = components.get(link.src), components.get(link.dst)
+    a = src.info.variables.get(link.src_var) if src is not None else None
+    b = dst.info.variables.get(link.dst_var) if dst is not None else None
+    if a is None or b is None:
+        return None
+    if a.type not in KINDS or b.type not in KINDS:
+        odd = a if a.type not in KINDS else b
+        return (f"{odd.name} is a {odd.type} variable; links carry {', '.join(KINDS[:-1])} and {KINDS[-1]} "
+                f"values only")
+    numbers = ("Integer", "Enumeration")
+    if not (a.type == b.type or (a.type in numbers and b.type in numbers)):
+        return (f"{_a(a.type)} {a.type} output cannot drive {_a(b.type)} {b.type} input (a link joins Real to "
+                f"Real, Integer or Enumeration to Integer or Enumeration, Boolean to Boolean)")
+    if a.type != "Real" and not link.identity:
+        return (f"a transform (factor {link.factor!r}, offset {link.offset!r}) needs Real ends; these are "
+                f"{a.type} and {b.type}")
+    return None
+
+
+def _a(word: str) -> str:
+    return "an" if word[0] in "AEIOU" else "a"

@@ -22,7 +22,7 @@ from typing import Dict, List, Tuple, cast
 
 from scara_cosim.errors import UserError
 from scara_cosim.fmutools.foreign import FmuInfo, Var, conversion, did_you_mean, to_si
-from scara_cosim.system.model import Link
+from scara_cosim.system.model import KINDS, Link
 
 ROLES = ("plant", "controller", "disturbance")
 DIST_LINKS = (("tau_dist1", "d1"), ("tau_dist2", "d2"))      # plant input <- disturbance output
@@ -54,8 +54,9 @@ def _var(info: FmuInfo, role: str, name: str, causality: str) -> Var:
         raise UserError(f"connection: {role}.{name} is {'an' if var.causality[0] in 'aeiou' else 'a'} "
                         f"{var.causality} of {info.path.name}, it must be {'an' if causality[0] in 'aeiou' else 'a'} "
                         f"{causality}; its {causality}s: {', '.join(have) or 'none'}")
-    if var.type != "Real":
-        raise UserError(f"connection: {role}.{name} is {var.type}; only Real variables are connected")
+    if var.type not in KINDS:
+        raise UserError(f"connection: {role}.{name} is {var.type}; only Real, Integer, Boolean and Enumeration "
+                        f"variables are connected")
     return var
 
 

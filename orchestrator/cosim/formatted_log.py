@@ -24,13 +24,14 @@ from typing import Any, Callable, Dict, List, Optional, Tuple
 
 _ROUTES: Dict[int, Callable[..., None]] = {}        # componentEnvironment -> an instance's logger
 _LOCK = threading.Lock()
-_STATE: Dict[str, Any] = {"slot": None, "probed": False, "count": 0, "callback": None, "dropped": 0}
+_STATE: Dict[str, Any] = {"slot": None, "probed": False, "count": 0, "callback": None, "dropped": 0,
+                          "pending": None}
 _NEXT = [0]
 
 
 def _dispatch(env: Any, instance: Any, status: int, category: Any, message: Any) -> None:
     key = ctypes.cast(env, ctypes.c_void_p).value if env is not None else None
-    route = _ROUTES.get(int(key or 0))
+    route = _ROUTES.get(int(key or 0)) or _STATE["pending"]
     if route is not None:
         route(env, instance, status, category, message)
     else:                        # not ours (another user's, or an instance already forgotten)
@@ -142,6 +143,45 @@ def callbacks(route: Callable[..., None]) -> Tuple[Any, int]:
         cb.componentEnvironment = ctypes.c_void_p(key)
         addLoggerProxy(ctypes.byref(cb))       # cb.logger becomes the proxy; the slot: our dispatcher
     return cb, key
+
+
+def callbacks_fmi1(route: Callable[..., None]) -> Any:
+    """An fmi1CallbackFunctions whose logger is the formatting proxy, for an FMI 1.0 instance about to be
+    instantiated.  FMI 1.0's logger takes the instance (fmiComponent) where FMI 2.0's takes the environment, and
+    the instance is not known until fmiInstantiateSlave returns: until ``bind_fmi1`` (or ``unpend``) every
+    message that no instance claims goes to ``route`` (those of fmiInstantiateSlave).  Needs ``acquire``."""
+    from fmpy.fmi1 import (
+        calloc,
+        fmi1CallbackAllocateMemoryTYPE,
+        fmi1CallbackFreeMemoryTYPE,
+        fmi1CallbackFunctions,
+        free,
+    )
+    from fmpy.logging import addLoggerProxy
+    with _LOCK:
+        _STATE["pending"] = route
+        cb = fmi1CallbackFunctions()
+        cb.logger = _STATE["callback"]         # the same C prototype as FMI 2.0's logger
+        cb.allocateMemory = fmi1CallbackAllocateMemoryTYPE(calloc)
+        cb.freeMemory = fmi1CallbackFreeMemoryTYPE(free)
+        cb.stepFinished = None
+        addLoggerProxy(ctypes.byref(cb))       # cb.logger becomes the proxy; the slot: our dispatcher
+    return cb
+
+
+def bind_fmi1(component: Any, route: Callable[..., None]) -> int:
+    """The FMI 1.0 instance ``component`` (its fmiComponent) logs to ``route`` from now on; returns its key."""
+    key = int(ctypes.cast(component, ctypes.c_void_p).value or 0)
+    with _LOCK:
+        _STATE["pending"] = None
+        if key:
+            _ROUTES[key] = route
+    return key
+
+
+def unpend() -> None:
+    """No instance is being instantiated any more (fmiInstantiateSlave failed)."""
+    _STATE["pending"] = None
 
 
 def forget(key: int) -> None:

@@ -7,9 +7,13 @@ abandoned (after fmi2Fatal), and ``terminate``, ``reset`` and ``close`` make onl
 state but abandoned, nothing at all after fmi2Fatal.  A call that fails with fmi2Error leaves the instance
 in the error state (``failed``), from which only a reset or freeing it is allowed.
 
-A native FMI 2.0 FMU of another tool logs printf formats with variadic arguments, which ctypes
+A native FMI 1.0 or 2.0 FMU of another tool logs printf formats with variadic arguments, which ctypes
 cannot pass to Python: such an instance (``formatted``) logs through fmpy's C logger proxy, which
 formats the message (cosim/formatted_log.py).
+
+An FMI 1.0 Co-Simulation FMU (cosim/fmi1_slave.py) goes through the same states: fmiInstantiateSlave
+(instantiated), its values set (initialising: FMI 1.0 has no initialisation mode), fmiInitializeSlave
+(stepping), fmiTerminateSlave, fmiResetSlave, fmiFreeSlaveInstance; nothing after fmiFatal.
 """
 from __future__ import annotations
 
@@ -62,8 +66,11 @@ class _Slave:
         self.used = False         # initialised by a run since it was instantiated or reset
         cwd = os.getcwd()
         fmi3 = fmu.model_description.fmiVersion.startswith("3.")
+        fmi1 = fmu.model_description.fmiVersion == "1.0"
         if fmi3:       # an FMI 3.0 FMU behind the same calls (cosim/fmi3_slave.py)
             from scara_cosim.cosim.fmi3_slave import Fmu3Slave as FMU2Slave
+        elif fmi1:     # an FMI 1.0 one (cosim/fmi1_slave.py)
+            from scara_cosim.cosim.fmi1_slave import Fmu1Slave as FMU2Slave
         try:
             self.slave = FMU2Slave(guid=fmu.guid, unzipDirectory=str(fmu.unzipdir),
                                    modelIdentifier=fmu.model_description.coSimulation.modelIdentifier,
@@ -77,7 +84,9 @@ class _Slave:
         cb.logger = fmi2CallbackLoggerTYPE(self._log)
         cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
         cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-        if formatted and not fmi3:            # the caller holds formatted_log.acquire()
+        if fmi1:
+            cb = _fmi1_callbacks(self._log, formatted)
+        elif formatted and not fmi3:          # the caller holds formatted_log.acquire()
             cb, self._env_key = formatted_log.callbacks(self._log)
         # No fmpy.logging.addLoggerProxy here: that proxy keeps ONE process-wide Python
         # logger (the last one added), so every FMU's messages would reach the last
@@ -90,11 +99,15 @@ class _Slave:
                 self.slave.instantiate(loggingOn=True, logger=self._log)
             else:
                 self.slave.instantiate(loggingOn=True, callbacks=cb)
+            if fmi1 and formatted:
+                self._env_key = formatted_log.bind_fmi1(self.slave.component, self._log)
         except Exception as exc:         # fmi2Instantiate returned NULL (e.g. the FMU class fails to import)
             why = " ".join(_one_line(m) for m in self.messages) or str(exc)
             raise UserError(f"FMU {fmu.path} cannot be instantiated: {why}; "
                             f"rebuild it with 'scara-cosim build'") from None
         finally:
+            if fmi1 and formatted:
+                formatted_log.unpend()
             # pythonfmu 0.7 writes into freed memory at process exit unless its PyState
             # is released now (it can abort the process: see orchestrator/fmutools/pythonfmu_exit.py)
             pythonfmu_exit.release_state(self.slave.dll)
@@ -211,6 +224,28 @@ class _Slave:
                     pass
         # the instance can no longer log: its messages go nowhere now
         formatted_log.forget(getattr(self, "_env_key", -1))
+
+
+def _fmi1_callbacks(log: Callable[..., None], formatted: bool) -> Any:
+    """FMI 1.0's callbacks: the logger (FMI 1.0's takes the instance where FMI 2.0's takes the environment: the
+    same C prototype), memory, no stepFinished (the master steps synchronously).  ``formatted``: through fmpy's
+    formatting proxy (cosim/formatted_log.py; the caller holds ``acquire``)."""
+    if formatted:
+        return formatted_log.callbacks_fmi1(log)
+    from fmpy.fmi1 import (
+        calloc,
+        fmi1CallbackAllocateMemoryTYPE,
+        fmi1CallbackFreeMemoryTYPE,
+        fmi1CallbackFunctions,
+        fmi1CallbackLoggerTYPE,
+        free,
+    )
+    cb = fmi1CallbackFunctions()
+    cb.logger = fmi1CallbackLoggerTYPE(log)
+    cb.allocateMemory = fmi1CallbackAllocateMemoryTYPE(calloc)
+    cb.freeMemory = fmi1CallbackFreeMemoryTYPE(free)
+    cb.stepFinished = None
+    return cb
 
 
 def _one_line(text: str) -> str:

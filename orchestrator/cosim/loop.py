@@ -23,6 +23,7 @@ from __future__ import annotations
 import ctypes
 from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
 
+from scara_cosim.cosim import typed
 from scara_cosim.cosim.plan import Plan, Point
 from scara_cosim.system.model import System
 
@@ -46,9 +47,11 @@ class Calls:
     functions, the FMI version's argument forms (``fmi3``), and the names its errors give the calls."""
 
     def __init__(self, handle: Any, get: Callable, set_: Callable, step: Callable, fmi3: bool = False,
-                 flags: Tuple = (), names: Tuple[str, str, str] = ("fmi2GetReal", "fmi2SetReal", "fmi2DoStep")):
+                 flags: Tuple = (), names: Tuple[str, str, str] = ("fmi2GetReal", "fmi2SetReal", "fmi2DoStep"),
+                 typed: Optional[Callable[[str], Tuple[Callable, Callable]]] = None):
         self.handle, self.get, self.set, self.step, self.fmi3, self.flags = handle, get, set_, step, fmi3, flags
         self.names = names
+        self.typed = typed        # family (cosim/typed.py) -> its (get, set) in the raw calls' form
 
 
 class Layout:
@@ -153,6 +156,7 @@ class _Writer:
         self.binds: Dict[str, Any] = {}
         self.values: List[Tuple[str, Callable[[System], Any]]] = []
         self._sets: Dict[Tuple, str] = {}
+        self._tsets: Dict[Tuple, str] = {}
 
     def line(self, depth: int, text: str) -> None:
         self.lines.append("    " * depth + text)
@@ -169,11 +173,14 @@ class _Writer:
 
 
 def build(system: System, plan: Plan, calls: Sequence[Calls], layout: Layout, row: Any,
-          vr_out: Sequence[Any], vr_in: Callable[[int, str], int]) -> Tuple[Callable, Dict[str, Any], List[Tuple]]:
+          vr_out: Sequence[Any], vr_in: Callable[[int, str], int], reads: Optional[typed.Reads] = None
+          ) -> Tuple[Callable, Dict[str, Any], List[Tuple]]:
     """(loop function, its bindings, the bindings that are the system's values) for ``system`` on these
     instances; ``loop(B, n, P, push, progress, every, interrupted)`` runs n periods and returns None, or the
     time [s] at which ``push`` asked to stop.  A later system of the same shape (``plan.key``, the same
-    columns) runs the same function with ``rebind``."""
+    columns) runs the same function with ``rebind``.  ``reads``: the components' outputs that are not Real
+    values (cosim/typed.py), read after their Real outputs; the inputs of such families are set from them
+    (a system of Real values only has none: its code is what it has always been)."""
     w = _Writer()
     comps = system.components
     N = [c.steps for c in comps]
@@ -197,13 +204,66 @@ def build(system: System, plan: Plan, calls: Sequence[Calls], layout: Layout, ro
                 w.bind(f"{name}{i}", flag)
     w.bind("ROW", row)
     w.bind("fail", _fail)
+    groups = reads.groups if reads is not None else {}
+    for i, gs in groups.items():
+        for gi, g in enumerate(gs):
+            w.bind(f"GT{i}_{gi}", _typed_call(calls[i], g.family, 0))
+            w.bind(f"VT{i}_{gi}", g.vrs)
+            w.bind(f"NT{i}_{gi}", len(g.names))
+            w.bind(f"BT{i}_{gi}", g.buf)
 
     def call_get(i: int, t: str, depth: int) -> None:
-        if i not in layout.outputs:
-            return
-        extra = f", NO{i}" if calls[i].fmi3 else ""
-        w.line(depth, f"if (st := G{i}(C{i}, VRO{i}, NO{i}, BO{i}{extra})) > 1:")
-        w.line(depth + 1, f"fail({i}, {calls[i].names[0]!r}, st, {t})")
+        if i in layout.outputs:
+            extra = f", NO{i}" if calls[i].fmi3 else ""
+            w.line(depth, f"if (st := G{i}(C{i}, VRO{i}, NO{i}, BO{i}{extra})) > 1:")
+            w.line(depth + 1, f"fail({i}, {calls[i].names[0]!r}, st, {t})")
+        for gi, g in enumerate(groups.get(i, ())):
+            extra = f", NT{i}_{gi}" if calls[i].fmi3 else ""
+            w.line(depth, f"if (st := GT{i}_{gi}(C{i}, VT{i}_{gi}, NT{i}_{gi}, BT{i}_{gi}{extra})) > 1:")
+            w.line(depth + 1, f"fail({i}, {g.get!r}, st, {t})")
+            for q, col in g.columns:
+                w.line(depth, f"ROW[{col}] = BT{i}_{gi}[{q}]")
+
+    def src_expr(src: str, var: str) -> Optional[str]:
+        """The expression of output ``src.var`` as last read: its typed buffer's element, else its column."""
+        at = reads.where.get((src, var)) if reads is not None else None
+        if at is not None:
+            return f"BT{at[0]}_{at[1]}[{at[2]}]"
+        col = layout.pos.get((src, var))
+        return None if col is None else f"ROW[{col}]"
+
+    def dst_family(i: int, var: str) -> str:
+        v = comps[i].info.variables.get(var)
+        return "Real" if reads is None or v is None else typed.family(reads.versions[i], v)
+
+    def call_set_typed(i: int, fam: str, lis: Tuple[int, ...], t: str, depth: int) -> None:
+        """The inputs of family ``fam`` of component i set from their links (as the family takes them)."""
+        key = (i, fam, lis)
+        name = w._tsets.get(key)
+        if name is None:
+            name = w._tsets[key] = f"{len(w._tsets)}"
+            vrs = [vr_in(i, links[li].dst_var) for li in lis]
+            w.bind(f"VTS{name}", (ctypes.c_uint * len(vrs))(*vrs))
+            w.bind(f"NTS{name}", len(vrs))
+            w.bind(f"BTS{name}", (typed.ctype(reads.versions[i], fam) * len(vrs))())   # type: ignore[union-attr]
+            w.bind(f"STS{name}", _typed_call(calls[i], fam, 1))
+        for q, li in enumerate(lis):
+            k = links[li]
+            src = src_expr(k.src, k.src_var)
+            if src is None:
+                raise ValueError(f"link {k}: its source is neither read nor a column of the row")
+            if fam == "Boolean":
+                w.line(depth, f"BTS{name}[{q}] = {src} != 0")
+            elif not k.identity:
+                w.value(f"LTA{name}_{q}", _link_value(li, "factor"), system)
+                w.value(f"LTB{name}_{q}", _link_value(li, "offset"), system)
+                w.line(depth, f"BTS{name}[{q}] = LTA{name}_{q} * {src} + LTB{name}_{q}")
+            else:
+                w.line(depth, f"BTS{name}[{q}] = {src}")
+        extra = f", NTS{name}" if calls[i].fmi3 else ""
+        w.line(depth, f"if (st := STS{name}(C{i}, VTS{name}, NTS{name}, BTS{name}{extra})) > 1:")
+        setter = typed.function(reads.versions[i], "Set", fam)       # type: ignore[union-attr]
+        w.line(depth + 1, f"fail({i}, {setter!r}, st, {t})")
 
     def var(expr: str, depth: int, memo: Dict[str, str]) -> str:
         """A local variable holding ``expr`` in this block (computed once)."""
@@ -221,6 +281,13 @@ def build(system: System, plan: Plan, calls: Sequence[Calls], layout: Layout, ro
         return b
 
     def call_set(i: int, lis: Tuple[int, ...], t: str, depth: int) -> None:
+        fams = [dst_family(i, links[li].dst_var) for li in lis]
+        if any(f not in typed.REAL_FAMILIES for f in fams):
+            for fam in dict.fromkeys(f for f in fams if f not in typed.REAL_FAMILIES):
+                call_set_typed(i, fam, tuple(li for li, f in zip(lis, fams) if f == fam), t, depth)
+            lis = tuple(li for li, f in zip(lis, fams) if f in typed.REAL_FAMILIES)
+            if not lis:
+                return
         key = (i, lis)
         name = w._sets.get(key)
         vrs = [vr_in(i, links[li].dst_var) for li in lis]
@@ -242,16 +309,16 @@ def build(system: System, plan: Plan, calls: Sequence[Calls], layout: Layout, ro
                 w.bind(f"BS{name}", (ctypes.c_double * len(vrs))())
                 gather = []
                 for q, li in enumerate(lis):
-                    col = cols[q]
-                    if col is None:
-                        raise ValueError(f"link {links[li]}: its source is not a column of the row")
                     k = links[li]
+                    src = src_expr(k.src, k.src_var)
+                    if src is None:
+                        raise ValueError(f"link {links[li]}: its source is not a column of the row")
                     if k.identity:
-                        gather.append(f"BS{name}[{q}] = ROW[{col}]")
+                        gather.append(f"BS{name}[{q}] = {src}")
                     else:
                         w.value(f"LA{name}_{q}", lambda sy, li=li: sy.links[li].factor, system)
                         w.value(f"LB{name}_{q}", lambda sy, li=li: sy.links[li].offset, system)
-                        gather.append(f"BS{name}[{q}] = LA{name}_{q} * ROW[{col}] + LB{name}_{q}")
+                        gather.append(f"BS{name}[{q}] = LA{name}_{q} * {src} + LB{name}_{q}")
                 w.binds[f"_gather{name}"] = gather
         for g in w.binds[f"_gather{name}"] or []:
             w.line(depth, g)
@@ -365,6 +432,20 @@ def build(system: System, plan: Plan, calls: Sequence[Calls], layout: Layout, ro
     binds = {k: v for k, v in w.binds.items() if not k.startswith("_")}
     binds["_source"] = source
     return fn, binds, w.values
+
+
+def _link_value(li: int, what: str) -> Callable[[System], float]:
+    """Link li's ``what`` ("factor" or "offset") of a system: a binding read again every run."""
+    def get(sy: System) -> float:
+        return float(getattr(sy.links[li], what))
+    return get
+
+
+def _typed_call(c: Calls, fam: str, which: int) -> Callable:
+    """Component ``c``'s get (0) or set (1) function of family ``fam``."""
+    if c.typed is None:
+        raise ValueError(f"this component's calls have no {fam} functions")
+    return c.typed(fam)[which]
 
 
 def rebind(binds: Dict[str, Any], values: List[Tuple[str, Callable[[System], Any]]], system: System) -> None:

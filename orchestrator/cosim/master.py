@@ -1,5 +1,6 @@
-"""The master: any system of Co-Simulation components (FMI 2.0 and 3.0, a Model Exchange one integrated
-behind the same calls), Gauss-Seidel or Jacobi, each component at its own rate, delays on the grid.
+"""The master: any system of Co-Simulation components (FMI 1.0, 2.0 and 3.0; an FMI 2.0 or 3.0 Model
+Exchange one integrated behind the same calls), Gauss-Seidel or Jacobi, each component at its own rate,
+delays on the grid; Real values and, by family (cosim/typed.py), Integer, Boolean and Enumeration ones.
 
 ``Master(system)`` opens and instantiates every component's FMU (so that an FMU that cannot be loaded is
 refused before anything is written); ``run(system, sink, progress)`` co-simulates a system of the same
@@ -8,7 +9,8 @@ and hands every communication point's row to ``sink(t, row)``, which returns Fal
 
 Initialisation, in the step order (for the arm: disturbance, plant, controller): fmi2SetupExperiment,
 the component's values, fmi2EnterInitializationMode, the inputs from components initialised before it,
-fmi2ExitInitializationMode, its outputs read.  Then the period's schedule (cosim/plan.py), as code
+fmi2ExitInitializationMode, its outputs read (FMI 1.0: the values and inputs set, then
+fmiInitializeSlave).  Then the period's schedule (cosim/plan.py), as code
 (cosim/loop.py), over every period, and the final point at the stop time.
 
 A failing call (status above warning) ends the run with one line naming the component, the call, the
@@ -25,7 +27,7 @@ from pathlib import Path
 from types import FunctionType
 from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
 
-from scara_cosim.cosim import formatted_log, loop as loop_mod, plan as plan_mod
+from scara_cosim.cosim import formatted_log, loop as loop_mod, plan as plan_mod, typed
 from scara_cosim.cosim.instance import STEPPING, _one_line, _Slave, fresh
 from scara_cosim.cosim.interrupts import _SIGINT, deferred_interrupts
 from scara_cosim.errors import UserError
@@ -59,7 +61,7 @@ def open_file(c: Component) -> FmuFile:
     if c.ours:
         return open_fmu(Path(c.fmu), c.info.model_name, ours.table(c.info.model_name).ROWS.keys(),
                         model_exchange=c.interface == "me")
-    return open_foreign(Path(c.fmu), c.name)
+    return open_foreign(Path(c.fmu), c.name, c.interface)
 
 
 def _raw(slave: Any, name: str) -> Callable:
@@ -68,17 +70,30 @@ def _raw(slave: Any, name: str) -> Callable:
 
 
 def calls_of(inst: _Slave) -> loop_mod.Calls:
-    """The raw calls of a Co-Simulation instance as the loop makes them."""
+    """The raw calls of a Co-Simulation instance as the loop makes them (those of its values that are not Real
+    by family: cosim/typed.py)."""
     s = inst.slave
-    if inst.fmu.model_description.fmiVersion.startswith("3."):
+    version = inst.fmu.model_description.fmiVersion
+
+    def typed_of(target: Any) -> Callable[[str], Tuple[Callable, Callable]]:
+        def pair(fam: str) -> Tuple[Callable, Callable]:
+            return (_raw(target, typed.function(version, "Get", fam)),
+                    _raw(target, typed.function(version, "Set", fam)))
+        return pair
+
+    if version.startswith("3."):
         f3 = s.s
         from fmpy.fmi3 import fmi3Boolean, fmi3Float64
         flags = (fmi3Boolean(), fmi3Boolean(), fmi3Boolean(), fmi3Float64())
         inst._flags = flags                       # alive as long as the instance: fmi3DoStep writes into them
         return loop_mod.Calls(f3.component, _raw(f3, "fmi3GetFloat64"), _raw(f3, "fmi3SetFloat64"),
                               _raw(f3, "fmi3DoStep"), fmi3=True, flags=tuple(ctypes.byref(x) for x in flags),
-                              names=("fmi3GetFloat64", "fmi3SetFloat64", "fmi3DoStep"))
-    return loop_mod.Calls(s.component, _raw(s, "fmi2GetReal"), _raw(s, "fmi2SetReal"), _raw(s, "fmi2DoStep"))
+                              names=("fmi3GetFloat64", "fmi3SetFloat64", "fmi3DoStep"), typed=typed_of(f3))
+    if version == "1.0":
+        return loop_mod.Calls(s.component, _raw(s, "fmiGetReal"), _raw(s, "fmiSetReal"), _raw(s, "fmiDoStep"),
+                              names=("fmiGetReal", "fmiSetReal", "fmiDoStep"), typed=typed_of(s))
+    return loop_mod.Calls(s.component, _raw(s, "fmi2GetReal"), _raw(s, "fmi2SetReal"), _raw(s, "fmi2DoStep"),
+                          typed=typed_of(s))
 
 
 class Master:
@@ -95,7 +110,7 @@ class Master:
         try:
             for c in system.components:
                 self.files[c.name] = open_file(c)
-            native = {c.name: c.interface == "cs" and not c.info.pythonfmu and not c.info.fmi_version.startswith("3.")
+            native = {c.name: not c.info.pythonfmu and self.files[c.name].model_description.fmiVersion in ("1.0", "2.0")
                       for c in system.components}
             self._formatting = any(native.values()) and formatted_log.acquire()
             self.formatted = {name: n and self._formatting for name, n in native.items()}
@@ -186,17 +201,21 @@ class _Run:
                 vr_out = [(ctypes.c_uint * len(layout.outputs[i][1]))(*(self.files[i].vr(v)
                                                                         for v in layout.outputs[i][1]))
                           if i in layout.outputs else None for i in range(len(self.inst))]
-                cached = [layout, row, vr_out, None, tuple(self.inst)]    # the instances kept: their ids stay theirs
+                versions = [str(f.model_description.fmiVersion) for f in self.files]
+                reads = typed.Reads(system, versions, lambda i, var: self.files[i].vr(var), layout.pos)
+                calls = [inst.calls() if hasattr(inst, "calls") else calls_of(inst) for inst in self.inst]
+                # the instances kept: their ids stay theirs
+                cached = [layout, row, vr_out, None, tuple(self.inst), calls, reads]
                 self.m._loops = {k: v for k, v in self.m._loops.items() if k[2] == shape[2]}    # the instances' only
                 self.m._loops[shape] = cached
             layout, row, vr_out = cached[:3]
+            calls, reads = cached[5], cached[6]
             for i, col in enumerate(system.columns):
                 row[i] = col.value if col.kind == "constant" else 0.0
-            self._initialise(plan, layout, row, vr_out, stop)
+            self._initialise(plan, layout, row, vr_out, stop, calls, reads)
             if cached[3] is None:
-                calls = [inst.calls() if hasattr(inst, "calls") else calls_of(inst) for inst in self.inst]
                 cached[3] = loop_mod.build(system, plan, calls, layout, row, vr_out,
-                                           lambda i, var: self.files[i].vr(var))
+                                           lambda i, var: self.files[i].vr(var), reads)
             fn, binds, values = cached[3]
             loop_mod.rebind(binds, values, system)
             # a sink object's own __call__, bound: calling the object itself goes through its type's slot
@@ -212,13 +231,13 @@ class _Run:
             return self._failed(exc.index, exc.call, exc.status, 0.0)
 
     def _initialise(self, plan: plan_mod.Plan, layout: loop_mod.Layout, row: Any, vr_out: Sequence[Any],
-                    stop: float) -> None:
+                    stop: float, calls: Sequence[loop_mod.Calls], reads: typed.Reads) -> None:
         system = self.system
         index = {name: i for i, name in enumerate(self.names)}
         links = system.links
         for name in system.step_order():
             i = index[name]
-            inst, comp = self.inst[i], system.components[i]
+            inst, comp, f = self.inst[i], system.components[i], self.files[i]
             self._call(i, "setupExperiment", inst.setup, 0.0, stop)
             if comp.interface == "me":
                 inst.configure(comp.values, ours.watches_events(ours.recognise(comp.info) if comp.ours else None,
@@ -226,18 +245,48 @@ class _Run:
             self._starts(i, comp)
             self._call(i, "enterInitializationMode", inst.enter)
             lis = plan.init_sets.get(i, ())
-            if lis:
-                vrs = [self.files[i].vr(links[li].dst_var) for li in lis]
-                vals = [links[li].factor * row[layout.pos[(links[li].src, links[li].src_var)]] + links[li].offset
-                        if not links[li].identity else row[layout.pos[(links[li].src, links[li].src_var)]]
-                        for li in lis]
-                self._call(i, _name(self.files[i], "SetReal"), inst.slave.setReal, vrs, vals)
-            self._call(i, "exitInitializationMode", inst.initialised)
+            fams = [typed.family(reads.versions[i], comp.info.variables[links[li].dst_var])
+                    if links[li].dst_var in comp.info.variables else "Real" for li in lis]
+            real = [li for li, fam in zip(lis, fams) if fam in typed.REAL_FAMILIES]
+            if real:
+                vrs = [f.vr(links[li].dst_var) for li in real]
+                vals = [self._source(reads, row, layout, links[li]) for li in real]
+                self._call(i, _name(f, "SetReal"), inst.slave.setReal, vrs, vals)
+            for fam in dict.fromkeys(x for x in fams if x not in typed.REAL_FAMILIES):
+                group = [li for li, x in zip(lis, fams) if x == fam]
+                values = [typed.convert(self._source(reads, row, layout, links[li], False), fam, links[li].factor,
+                                        links[li].offset) for li in group]
+                vrs_t = (ctypes.c_uint * len(group))(*(f.vr(links[li].dst_var) for li in group))
+                buf = (typed.ctype(reads.versions[i], fam) * len(group))(*values)
+                self._raw(i, calls[i], fam, 1, vrs_t, buf)
+            self._call(i, "fmiInitializeSlave" if reads.versions[i] == "1.0" else "exitInitializationMode",
+                       inst.initialised)
             if i in layout.outputs:
                 off, outs = layout.outputs[i]
-                vals = self._call(i, _name(self.files[i], "GetReal"), inst.slave.getReal, list(vr_out[i]))
+                vals = self._call(i, _name(f, "GetReal"), inst.slave.getReal, list(vr_out[i]))
                 for q, v in enumerate(vals):
                     row[off + q] = v
+            for g in reads.groups.get(i, ()):
+                self._raw(i, calls[i], g.family, 0, g.vrs, g.buf)
+            reads.copy(i, row)
+
+    @staticmethod
+    def _source(reads: typed.Reads, row: Any, layout: loop_mod.Layout, k: Any, transform: bool = True) -> Any:
+        """The value link ``k`` takes from its source (through its transform unless ``transform`` is False)."""
+        v = typed.source_value(reads, row, layout.pos, k.src, k.src_var)
+        if v is None:
+            raise ValueError(f"link {k}: its source is neither read nor a column of the row")
+        return k.factor * v + k.offset if transform and not k.identity else v
+
+    def _raw(self, i: int, c: loop_mod.Calls, fam: str, which: int, vrs: Any, buf: Any) -> None:
+        """A typed get (0) or set (1) of component i during initialisation (a failing status: _InitFailed)."""
+        assert c.typed is not None
+        fn = c.typed(fam)[which]
+        args = (c.handle, vrs, len(vrs), buf) + ((len(vrs),) if c.fmi3 else ())
+        status = self.inst[i].call(fn, *args)
+        if isinstance(status, int) and status > 1:
+            raise _InitFailed(i, typed.function(self.files[i].model_description.fmiVersion,
+                                                "Set" if which else "Get", fam), status)
 
     def _call(self, i: int, call: str, fn: Callable, *args: Any) -> Any:
         try:
@@ -308,7 +357,7 @@ class _InitFailed(Exception):
 
 
 def _name(f: FmuFile, what: str) -> str:
-    """The FMI function's name in the FMU's version (fmi2GetReal, fmi3GetFloat64, ...)."""
+    """The FMI function's name in the FMU's version (fmiGetReal, fmi2GetReal, fmi3GetFloat64, ...)."""
     if f.model_description.fmiVersion.startswith("3."):
         return "fmi3" + {"GetReal": "GetFloat64", "SetReal": "SetFloat64"}.get(what, what)
-    return "fmi2" + what
+    return ("fmi" if f.model_description.fmiVersion == "1.0" else "fmi2") + what

@@ -51,8 +51,8 @@ def nonfinite(system: System, info: RunInfo, where: Tuple[float, str, float]) ->
     col = next((c for c in system.columns if c.name == column), None)
     comp = col.component if col is not None and col.component else column
     var = col.variable if col is not None and col.variable else column
-    fmi3 = col is not None and col.component and system.component(col.component).info.fmi_version.startswith("3.")
-    call = "fmi3GetFloat64" if fmi3 else "fmi2GetReal"
+    version = system.component(col.component).info.fmi_version if col is not None and col.component else "2.0"
+    call = "fmi3GetFloat64" if version.startswith("3.") else "fmiGetReal" if version == "1.0" else "fmi2GetReal"
     msg = f"{comp} {call} at t = {t:.6g} s returned {var} = {value!r}: not a finite number"
     return RunInfo(False, "fmu_error", t, msg, info.n_deriv, info.log, comp, call, "not finite")
 

@@ -125,7 +125,7 @@ class Master:
         c = self.components[name]
         if c.interface == "me":
             from scara_cosim.cosim.me_component import MeComponent
-            return MeComponent(self.files[name], name, self.echo)
+            return MeComponent(self.files[name], name, self.echo, formatted=self.formatted[name], ours=c.ours)
         return _Slave(self.files[name], name, self.echo, formatted=self.formatted[name])
 
     @property

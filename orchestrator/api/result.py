@@ -71,7 +71,9 @@ class Result:
     def describe(self) -> str:
         """One line: the outcome and the figures a user looks at first (what ``run`` prints)."""
         s = self._raw
-        if s.get("max_abs_s_tail") is None:     # a foreign controller: no s (the tracking rule)
+        if "max_abs_e_tail" not in s:           # outcome rule none: no figures, completed or failed
+            text = f"{s['scenario']}: {s['outcome']}, outcome rule {s.get('outcome_rule', 'none')}"
+        elif s.get("max_abs_s_tail") is None:   # a foreign controller: no s (the tracking rule)
             text = (f"{s['scenario']}: {s['outcome']}  max|e| = {_g(s['max_abs_e_tail'])} rad over the last 20 %, "
                     f"max|tau| = {_g(s['max_abs_tau'])} N.m (outcome from the tracking error and the torque)")
         else:

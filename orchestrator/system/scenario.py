@@ -226,7 +226,9 @@ def resolve(data: Dict[str, Any], source: Optional[str] = None) -> Scenario:
     _check_experiment(sc)
     if sc.disturbance is not None:
         _check_disturbance(sc)
-    sc.wiring = wiring.wire(infos, sc.connections or {}, angles=not (sc.outcome or {}).get("tracked"))
+    given = sc.outcome or {}       # the joint angles judge the outcome unless it names its signals, or none
+    angles = not given.get("tracked") and given.get("rule") != "none"
+    sc.wiring = wiring.wire(infos, sc.connections or {}, angles=angles)
     if sc.connections:             # inputs left open keep their start values: said once
         driven = {(k.dst, k.dst_var) for k in sc.wiring.links}
         for name, info in infos.items():

@@ -8,8 +8,8 @@ imports scara_cosim; each is written from its FMI standard and its model's textb
   the time (stepper_fmi2.c).
 - ``c_sink``: "Sink", FMI 3.0 Co-Simulation: Int32, Int64, UInt8, Boolean, Enumeration, Float32 inputs and
   outputs (sink_fmi3.c).
-- ``c_ball_me``: "Ball", a bouncing ball pushed by an input, FMI 2.0 Model Exchange, with a state event
-  (the floor), a time event (a kick) and an Integer output (the bounces) (ball_fmi2me.c).
+- ``c_ball_me``: "Ball", a bouncing ball pushed by an input, FMI 2.0 or 3.0 Model Exchange, with a state event
+  (the floor), a time event (a kick) and an Integer output (the bounces) (ball_fmi2me.c, ball_fmi3me.c).
 
 Every builder builds into ``folder`` and returns the .fmu path (cached per process, as foreign_fmus does) and
 skips the test when gcc is missing.  Each model description is checked against its FMI schema (fmpy).
@@ -264,11 +264,50 @@ def _ball_description(token: str) -> bytes:
     return F._xml(root)
 
 
-def c_ball_me(folder: Path) -> Path:
-    """"Ball" (FMI 2.0 Model Exchange, native C) in ``folder``: dh/dt = v, dv/dt = -g + a; bounces when h
-    reaches 0 going down (v := -e v; event indicator h); at t = kick_time (>= 0) v := v + kick (a time event).
-    Outputs h [m], v [m/s] (its states), Integer bounces; input a [m/s2]; parameters BALL_DEFAULTS;
-    DefaultExperiment tolerance BALL_TOLERANCE."""
-    token = _token("Ball")
+def _ball3_description(token: str) -> bytes:
+    root = ET.Element("fmiModelDescription", {
+        "fmiVersion": "3.0", "modelName": "Ball", "instantiationToken": token,
+        "description": "Bouncing ball pushed by an input, with a kick at a time event (hand-written C)",
+        "generationTool": "scara-cosim tests: kinds_fmus (hand-written C)", "variableNamingConvention": "flat"})
+    ET.SubElement(root, "ModelExchange", modelIdentifier="Ball")
+    cats = ET.SubElement(root, "LogCategories")
+    ET.SubElement(cats, "Category", name="logEvents", description="bounces and the kick")
+    ET.SubElement(cats, "Category", name="logStatusError", description="wrong calls")
+    ET.SubElement(root, "DefaultExperiment", startTime="0", stopTime="2", tolerance=repr(BALL_TOLERANCE))
+    mv = ET.SubElement(root, "ModelVariables")
+
+    def var(kind: str, name: str, vr: int, causality: str, variability: str, **a: str) -> None:
+        ET.SubElement(mv, kind, {"name": name, "valueReference": str(vr), "causality": causality,
+                                 "variability": variability, **a})
+    var("Float64", "time", 0, "independent", "continuous")
+    var("Float64", "h", 1, "output", "continuous", initial="calculated")
+    var("Float64", "v", 2, "output", "continuous", initial="calculated")
+    var("Float64", "der(h)", 3, "local", "continuous", derivative="1")
+    var("Float64", "der(v)", 4, "local", "continuous", derivative="2")
+    var("Float64", "a", 5, "input", "continuous", start="0")
+    for i, (name, value) in enumerate(BALL_DEFAULTS.items()):
+        var("Float64", name, 6 + i, "parameter", "fixed", start=repr(value))
+    var("Int32", "bounces", 12, "output", "discrete")
+    var("Float64", "z", 13, "local", "continuous", description="The event indicator (= h)")
+    ms = ET.SubElement(root, "ModelStructure")
+    for vr in (1, 2, 12):
+        ET.SubElement(ms, "Output", valueReference=str(vr), dependencies="")
+    ET.SubElement(ms, "ContinuousStateDerivative", valueReference="3", dependencies="2")
+    ET.SubElement(ms, "ContinuousStateDerivative", valueReference="4", dependencies="5")
+    for vr in (1, 2, 3, 4, 12):
+        ET.SubElement(ms, "InitialUnknown", valueReference=str(vr))
+    ET.SubElement(ms, "EventIndicator", valueReference="13")
+    return F._xml(root)
+
+
+def c_ball_me(folder: Path, fmi_version: int = 2) -> Path:
+    """"Ball" (FMI ``fmi_version`` 2 or 3 Model Exchange, native C) in ``folder``: dh/dt = v, dv/dt = -g + a;
+    bounces when h reaches 0 going down (v := -e v; event indicator h); at t = kick_time (>= 0) v := v + kick
+    (a time event).  Outputs h [m], v [m/s] (its states), Integer (FMI 3.0: Int32) bounces; input a [m/s2];
+    parameters BALL_DEFAULTS; DefaultExperiment tolerance BALL_TOLERANCE."""
+    token = _token(f"Ball{fmi_version}")
+    if fmi_version == 3:
+        return F._cached(("kinds", "ball3"), folder, "Ball_fmi3.fmu",
+                         lambda dest: _build(dest, "Ball", "ball_fmi3me.c", 3, _ball3_description(token), token))
     return F._cached(("kinds", "ball"), folder, "Ball.fmu",
                      lambda dest: _build(dest, "Ball", "ball_fmi2me.c", 2, _ball_description(token), token))

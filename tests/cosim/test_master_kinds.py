@@ -4,7 +4,7 @@ Boolean, Enumeration, FMI 3.0's sized types) crossing FMI versions, and a Model 
 The FMUs share no code with ours (tests/kinds_fmus.py, tests/foreign_fmus.py; C sources in tests/foreign/),
 each written from its FMI standard: "Lag1" (FMI 1.0, a first-order lag), "Stepper" (FMI 2.0, Integer,
 Enumeration and Boolean outputs of the time), "Sink" (FMI 3.0, Int32, Int64, UInt8, Boolean, Enumeration and
-Float32 in and out), "Ball" (FMI 2.0 Model Exchange, a bouncing ball with a time event), and the C sampled PI
+Float32 in and out), "Ball" (FMI 2.0 and 3.0 Model Exchange, a bouncing ball with a time event), and the C sampled PI
 controller.  Systems are built with the API's types (``system.model``), as an SSP package's reader builds
 them.  What is asserted, each against a second, independent computation written here:
 
@@ -48,6 +48,7 @@ pytestmark = pytest.mark.skipif(F.gcc() is None, reason="gcc is not installed: t
 def fmus(tmp_path_factory) -> Dict[str, Path]:
     d = tmp_path_factory.mktemp("kinds")
     return {"lag": K.c_lag1_fmi1(d), "stepper": K.c_stepper(d), "sink": K.c_sink(d), "ball": K.c_ball_me(d),
+            "ball3": K.c_ball_me(d, fmi_version=3),
             "pi": F.c_pi_controller(d / "pi"), "pi_pos": F.c_pi_controller(d / "pipos", role="position")}
 
 
@@ -354,11 +355,14 @@ def _ball_exact(n: int, T: float, g: float = 9.81, e: float = 0.8, h0: float = 1
     return np.array(out)
 
 
-def test_a_model_exchange_fmu_of_another_tool_equals_its_exact_solution(fmus):
-    """The C bouncing ball (FMI 2.0 Model Exchange: a state event at the floor, a time event for the kick) under
-    the C sampled PI: every row equals the exact piecewise-parabola solution, bounces included."""
-    ball, pi = foreign.describe(fmus["ball"], "ball", "me"), foreign.describe(fmus["pi_pos"], "pi")
-    comps = (Component("ball", ball, {"kick_time": KICK_TIME, "kick": KICK}, fmus["ball"], interface="me"),
+@pytest.mark.parametrize("version", [2, 3])
+def test_a_model_exchange_fmu_of_another_tool_equals_its_exact_solution(fmus, version):
+    """The C bouncing ball (FMI 2.0 and 3.0 Model Exchange: a state event at the floor, a time event for the
+    kick) under the C sampled PI: every row equals the exact piecewise-parabola solution, bounces included."""
+    path = fmus["ball"] if version == 2 else fmus["ball3"]
+    ball, pi = foreign.describe(path, "ball", "me"), foreign.describe(fmus["pi_pos"], "pi")
+    assert ball.fmi_version == f"{version}.0"
+    comps = (Component("ball", ball, {"kick_time": KICK_TIME, "kick": KICK}, path, interface="me"),
              Component("pi", pi, {"Ts": 0.02, "kp": 3.0, "ki": 0.0}, fmus["pi_pos"]))
     links = (Link("ball", "h", "pi", "measured"), Link("pi", "command", "ball", "a"))
     system = _system("ball", comps, links, 0.02, 2.0, ("ball", "pi"))

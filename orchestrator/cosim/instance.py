@@ -64,6 +64,7 @@ class _Slave:
         self.messages: List[str] = []
         self.state = FREED        # until fmi2Instantiate succeeds
         self.used = False         # initialised by a run since it was instantiated or reset
+        self._flags: Tuple[Any, ...] = ()   # FMI 3.0: what fmi3DoStep writes into (cosim/master.py calls_of)
         cwd = os.getcwd()
         fmi3 = fmu.model_description.fmiVersion.startswith("3.")
         fmi1 = fmu.model_description.fmiVersion == "1.0"

@@ -140,7 +140,10 @@ class Tracking(Judge):
         bound = self.bound
         if not all(abs(a * row[i] + b) < bound for i, a, b in self.angles):
             return True
-        return not all(math.isfinite(a * row[i] + b) for i, a, b in self.taus)
+        for i, a, b in self.taus:         # a loop, not all(generator): called for every row
+            if not math.isfinite(a * row[i] + b):
+                return True
+        return False
 
     def update(self, block: np.ndarray) -> None:
         n = len(block)

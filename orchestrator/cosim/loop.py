@@ -6,7 +6,9 @@ than the FMUs spend computing (an FMI call into a pythonfmu FMU costs about 1 us
 turned into straight-line code: for each point of the period, in order, the raw FMI calls it makes, with
 their value references, buffers and times bound as local variables; a run of points that do the same
 (the plant's substeps) becomes an inner loop.  Every status is checked: a status above warning ends the
-run through ``fail(component, call, status, time)``.
+run through ``fail(component, call, status, time)``.  The outputs of a component that is not one of our
+models are checked to be finite numbers as they are read, before any input is set from them
+(``not_finite(component, call, time)``); ours refuse to compute a value that is not.
 
 Buffers: one row of doubles holds every column of the result table; each component's Real outputs are
 read straight into its slice of the row, and an input set from outputs that lie side by side in the
@@ -42,6 +44,18 @@ def _fail(index: int, call: str, status: int, time: float) -> None:
     raise CallFailed(index, call, status, time)
 
 
+class NotFinite(Exception):
+    """Component ``index``'s call ``call`` returned an output that is not a finite number at ``time`` [s]."""
+
+    def __init__(self, index: int, call: str, time: float):
+        super().__init__(f"{call} returned a value that is not a finite number")
+        self.index, self.call, self.time = index, call, time
+
+
+def _not_finite(index: int, call: str, time: float) -> None:
+    raise NotFinite(index, call, time)
+
+
 class Calls:
     """One component's calls as the loop makes them: the instance handle and its raw get, set and step
     functions, the FMI version's argument forms (``fmi3``), and the names its errors give the calls."""
@@ -67,12 +81,13 @@ class Layout:
                 pos[(col.component or "", col.variable or "")] = col_i
         for i, c in enumerate(system.components):
             names = c.output_names()
-            cols = [pos.get((c.name, n)) for n in names]
+            found = [pos.get((c.name, n)) for n in names]
             if not names:
                 continue
-            if None in cols or cols != list(range(cols[0], cols[0] + len(cols))):     # type: ignore[operator]
+            cols = [x for x in found if x is not None]
+            if len(cols) != len(found) or cols != list(range(cols[0], cols[0] + len(cols))):
                 raise ValueError(f"the columns of {c.name}'s outputs must lie side by side in its order")
-            self.outputs[i] = (int(cols[0]), names)       # type: ignore[arg-type]
+            self.outputs[i] = (cols[0], names)
         self.pos = pos
         self.index = index
         self.computed = [(i, col) for i, col in enumerate(system.columns) if col.kind in ("reference", "error")]
@@ -87,14 +102,14 @@ def _computed(w: "_Writer", system: System, layout: "Layout", t: str, depth: int
         ref = system.outcome.references[q]
         if ref.source is not None:
             src = layout.pos[(ref.source.component, ref.source.variable)]
-            w.value(f"RA{col_i}", lambda sy, q=q: sy.outcome.references[q].source.factor, system)
-            w.value(f"RO{col_i}", lambda sy, q=q: sy.outcome.references[q].source.offset, system)
+            w.value(f"RA{col_i}", _getter("ref.source.factor", q), system)
+            w.value(f"RO{col_i}", _getter("ref.source.offset", q), system)
             w.line(depth, f"ROW[{col_i}] = RA{col_i} * ROW[{src}] + RO{col_i}")
             continue
-        w.value(f"W{col_i}", lambda sy, q=q: sy.outcome.references[q].omega, system)
+        w.value(f"W{col_i}", _getter("ref.omega", q), system)
         w.line(depth, f"_c = cos(W{col_i} * {t})")
-        w.value(f"RO{col_i}", lambda sy, q=q: sy.outcome.references[q].offset, system)
-        w.value(f"RA{col_i}", lambda sy, q=q: sy.outcome.references[q].amp, system)
+        w.value(f"RO{col_i}", _getter("ref.offset", q), system)
+        w.value(f"RA{col_i}", _getter("ref.amp", q), system)
         w.line(depth, f"ROW[{col_i}] = RO{col_i} - RA{col_i} * _c")
     for col_i, col in layout.computed:
         if col.kind != "error":
@@ -103,16 +118,16 @@ def _computed(w: "_Writer", system: System, layout: "Layout", t: str, depth: int
         sig = system.outcome.tracked[q]
         src = layout.pos[(sig.component, sig.variable)]
         ref_col = next(ci for ci, c in layout.computed if c.kind == "reference" and c.index == q)
-        w.value(f"EA{col_i}", lambda sy, q=q: sy.outcome.tracked[q].factor, system)
-        w.value(f"EB{col_i}", lambda sy, q=q: sy.outcome.tracked[q].offset, system)
+        w.value(f"EA{col_i}", _getter("tracked.factor", q), system)
+        w.value(f"EB{col_i}", _getter("tracked.offset", q), system)
         w.line(depth, f"ROW[{col_i}] = EA{col_i} * ROW[{src}] + EB{col_i} - ROW[{ref_col}]")
 
 
 def _compiled(source: str, name: str) -> Any:
     fn = _CACHE.get(source)
     if fn is None:
-        from math import cos
-        scope: Dict[str, Any] = {"cos": cos}
+        from math import cos, isfinite
+        scope: Dict[str, Any] = {"cos": cos, "isfinite": isfinite}
         exec(compile(source, f"<{name}>", "exec"), scope)
         fn = scope[source.split("(", 1)[0].split()[-1]]
         _CACHE[source] = fn
@@ -150,11 +165,31 @@ def _expr(p: Point, i: int, N: Sequence[int], system_j: Dict[int, str], row_expr
     return row_expr
 
 
+Getter = Callable[[System], Any]
+
+
+def _getter(kind: str, q: int) -> Getter:
+    """How a run's value is read from its system: ``kind`` of the component, link, reference or tracked signal ``q``."""
+    def get(sy: System) -> Any:
+        if kind == "step":
+            return sy.period / sy.components[q].steps
+        if kind == "delay":
+            return sy.components[q].delay
+        if kind in ("factor", "offset"):
+            return getattr(sy.links[q], kind)
+        if kind in ("ref.offset", "ref.amp", "ref.omega"):
+            return getattr(sy.outcome.references[q], kind[4:])
+        if kind in ("ref.source.factor", "ref.source.offset"):
+            return getattr(sy.outcome.references[q].source, kind[11:])
+        return getattr(sy.outcome.tracked[q], kind[8:])       # "tracked.factor", "tracked.offset"
+    return get
+
+
 class _Writer:
     def __init__(self) -> None:
         self.lines: List[str] = []
         self.binds: Dict[str, Any] = {}
-        self.values: List[Tuple[str, Callable[[System], Any]]] = []
+        self.values: List[Tuple[str, Getter]] = []
         self._sets: Dict[Tuple, str] = {}
         self._tsets: Dict[Tuple, str] = {}
 
@@ -165,7 +200,7 @@ class _Writer:
         self.binds[name] = value
         return name
 
-    def value(self, name: str, get: Callable[[System], Any], system: System) -> str:
+    def value(self, name: str, get: "Getter", system: System) -> str:
         """A binding that is one of the system's values (a step, a link's factor): read again every run."""
         self.binds[name] = get(system)
         self.values.append((name, get))
@@ -192,8 +227,8 @@ def build(system: System, plan: Plan, calls: Sequence[Calls], layout: Layout, ro
         w.bind(f"S{i}", c.set)
         w.bind(f"D{i}", c.step)
         w.bind(f"N{i}", N[i])
-        w.value(f"H{i}", lambda sy, i=i: sy.period / sy.components[i].steps, system)
-        w.value(f"DL{i}", lambda sy, i=i: sy.components[i].delay, system)
+        w.value(f"H{i}", _getter("step", i), system)
+        w.value(f"DL{i}", _getter("delay", i), system)
         if i in layout.outputs:
             off, names = layout.outputs[i]
             w.bind(f"VRO{i}", vr_out[i])
@@ -204,6 +239,7 @@ def build(system: System, plan: Plan, calls: Sequence[Calls], layout: Layout, ro
                 w.bind(f"{name}{i}", flag)
     w.bind("ROW", row)
     w.bind("fail", _fail)
+    w.bind("not_finite", _not_finite)
     groups = reads.groups if reads is not None else {}
     for i, gs in groups.items():
         for gi, g in enumerate(gs):
@@ -217,6 +253,9 @@ def build(system: System, plan: Plan, calls: Sequence[Calls], layout: Layout, ro
             extra = f", NO{i}" if calls[i].fmi3 else ""
             w.line(depth, f"if (st := G{i}(C{i}, VRO{i}, NO{i}, BO{i}{extra})) > 1:")
             w.line(depth + 1, f"fail({i}, {calls[i].names[0]!r}, st, {t})")
+            if not comps[i].ours:
+                w.line(depth, f"if not all(map(isfinite, BO{i})):")
+                w.line(depth + 1, f"not_finite({i}, {calls[i].names[0]!r}, {t})")
         for gi, g in enumerate(groups.get(i, ())):
             extra = f", NT{i}_{gi}" if calls[i].fmi3 else ""
             w.line(depth, f"if (st := GT{i}_{gi}(C{i}, VT{i}_{gi}, NT{i}_{gi}, BT{i}_{gi}{extra})) > 1:")
@@ -255,8 +294,8 @@ def build(system: System, plan: Plan, calls: Sequence[Calls], layout: Layout, ro
             if fam == "Boolean":
                 w.line(depth, f"BTS{name}[{q}] = {src} != 0")
             elif not k.identity:
-                w.value(f"LTA{name}_{q}", _link_value(li, "factor"), system)
-                w.value(f"LTB{name}_{q}", _link_value(li, "offset"), system)
+                w.value(f"LTA{name}_{q}", _getter("factor", li), system)
+                w.value(f"LTB{name}_{q}", _getter("offset", li), system)
                 w.line(depth, f"BTS{name}[{q}] = LTA{name}_{q} * {src} + LTB{name}_{q}")
             else:
                 w.line(depth, f"BTS{name}[{q}] = {src}")
@@ -298,12 +337,13 @@ def build(system: System, plan: Plan, calls: Sequence[Calls], layout: Layout, ro
             w._sets[key] = name
             w.bind(f"VS{name}", (ctypes.c_uint * len(vrs))(*vrs))
             w.bind(f"NS{name}", len(vrs))
-            contiguous = (all(links[li].identity for li in lis) and None not in cols
+            known = [x for x in cols if x is not None]
+            contiguous = (all(links[li].identity for li in lis) and len(known) == len(cols)
                           and len({s for s, _ in srcs}) == 1
-                          and cols == list(range(cols[0], cols[0] + len(cols))))        # type: ignore[operator]
+                          and known == list(range(known[0], known[0] + len(known))))
             if contiguous:
                 w.bind(f"BS{name}", (ctypes.c_double * len(vrs)).from_buffer(
-                    row, int(cols[0]) * ctypes.sizeof(ctypes.c_double)))              # type: ignore[arg-type]
+                    row, known[0] * ctypes.sizeof(ctypes.c_double)))
                 w.binds[f"_gather{name}"] = None
             else:
                 w.bind(f"BS{name}", (ctypes.c_double * len(vrs))())
@@ -316,8 +356,8 @@ def build(system: System, plan: Plan, calls: Sequence[Calls], layout: Layout, ro
                     if k.identity:
                         gather.append(f"BS{name}[{q}] = {src}")
                     else:
-                        w.value(f"LA{name}_{q}", lambda sy, li=li: sy.links[li].factor, system)
-                        w.value(f"LB{name}_{q}", lambda sy, li=li: sy.links[li].offset, system)
+                        w.value(f"LA{name}_{q}", _getter("factor", li), system)
+                        w.value(f"LB{name}_{q}", _getter("offset", li), system)
                         gather.append(f"BS{name}[{q}] = LA{name}_{q} * {src} + LB{name}_{q}")
                 w.binds[f"_gather{name}"] = gather
         for g in w.binds[f"_gather{name}"] or []:
@@ -432,13 +472,6 @@ def build(system: System, plan: Plan, calls: Sequence[Calls], layout: Layout, ro
     binds = {k: v for k, v in w.binds.items() if not k.startswith("_")}
     binds["_source"] = source
     return fn, binds, w.values
-
-
-def _link_value(li: int, what: str) -> Callable[[System], float]:
-    """Link li's ``what`` ("factor" or "offset") of a system: a binding read again every run."""
-    def get(sy: System) -> float:
-        return float(getattr(sy.links[li], what))
-    return get
 
 
 def _typed_call(c: Calls, fam: str, which: int) -> Callable:

@@ -21,11 +21,12 @@ from __future__ import annotations
 
 import ctypes
 import functools
+import math
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import FunctionType
-from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
+from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple, cast
 
 from scara_cosim.cosim import formatted_log, loop as loop_mod, plan as plan_mod, typed
 from scara_cosim.cosim.instance import STEPPING, _one_line, _Slave, fresh
@@ -85,7 +86,7 @@ def calls_of(inst: _Slave) -> loop_mod.Calls:
         f3 = s.s
         from fmpy.fmi3 import fmi3Boolean, fmi3Float64
         flags = (fmi3Boolean(), fmi3Boolean(), fmi3Boolean(), fmi3Float64())
-        inst._flags = flags                       # alive as long as the instance: fmi3DoStep writes into them
+        inst._flags = flags            # alive as long as the instance: fmi3DoStep writes into them
         return loop_mod.Calls(f3.component, _raw(f3, "fmi3GetFloat64"), _raw(f3, "fmi3SetFloat64"),
                               _raw(f3, "fmi3DoStep"), fmi3=True, flags=tuple(ctypes.byref(x) for x in flags),
                               names=("fmi3GetFloat64", "fmi3SetFloat64", "fmi3DoStep"), typed=typed_of(f3))
@@ -219,7 +220,7 @@ class _Run:
             fn, binds, values = cached[3]
             loop_mod.rebind(binds, values, system)
             # a sink object's own __call__, bound: calling the object itself goes through its type's slot
-            push = sink.__call__ if isinstance(vars(type(sink)).get("__call__"), FunctionType) else sink
+            push = cast(Any, sink).__call__ if isinstance(vars(type(sink)).get("__call__"), FunctionType) else sink
             every = max(1, n // 200)
             stopped = fn(binds, n, P, push, progress, every, _SIGINT)
             if stopped is not None:
@@ -227,6 +228,8 @@ class _Run:
             return self._ended(True, "completed", stop, "")
         except loop_mod.CallFailed as exc:
             return self._failed(exc.index, exc.call, exc.status, exc.time)
+        except loop_mod.NotFinite as exc:
+            return self._not_finite(exc.index, exc.call, exc.time, layout, row)
         except _InitFailed as exc:
             return self._failed(exc.index, exc.call, exc.status, 0.0)
 
@@ -263,9 +266,12 @@ class _Run:
                        inst.initialised)
             if i in layout.outputs:
                 off, outs = layout.outputs[i]
-                vals = self._call(i, _name(f, "GetReal"), inst.slave.getReal, list(vr_out[i]))
+                call = _name(f, "GetReal")
+                vals = self._call(i, call, inst.slave.getReal, list(vr_out[i]))
                 for q, v in enumerate(vals):
                     row[off + q] = v
+                if not comp.ours and not all(map(math.isfinite, vals)):     # as the loop checks them
+                    raise loop_mod.NotFinite(i, call, 0.0)
             for g in reads.groups.get(i, ()):
                 self._raw(i, calls[i], g.family, 0, g.vrs, g.buf)
             reads.copy(i, row)
@@ -333,6 +339,16 @@ class _Run:
         msg = f"{name} {call} failed at t = {t:.6g} s ({label}){tail}"
         info = self._ended(False, "fmu_error", t, msg)
         info.component, info.call, info.status = name, call, label
+        return info
+
+    def _not_finite(self, i: int, call: str, t: float, layout: loop_mod.Layout, row: Any) -> RunInfo:
+        """The run stopped at an output of component i that is not a finite number (its first such one named)."""
+        off, outs = layout.outputs[i]
+        q = next((q for q in range(len(outs)) if not math.isfinite(row[off + q])), 0)
+        name = self.names[i]
+        msg = f"{name} {call} at t = {t:.6g} s returned {outs[q]} = {row[off + q]!r}: not a finite number"
+        info = self._ended(False, "fmu_error", t, msg)
+        info.component, info.call, info.status = name, call, "not finite"
         return info
 
     def _ended(self, completed: bool, reason: str, t: float, message: str) -> RunInfo:

@@ -128,7 +128,7 @@ def test_run_after_reset_equals_fresh_run(tmp_path, fmu_dir):
         m.simulate(b, tmp_path / "r2")
         m.simulate(a, tmp_path / "r3")
         plant = m.master.inst["plant"]
-        assert plant is not None and plant.alive         # the same instances were reset, not remade
+        assert plant is not None and plant.alive     # the same instances were reset, not remade
     fa = (tmp_path / "fresh_a" / "result.csv").read_bytes()
     fb = (tmp_path / "fresh_b" / "result.csv").read_bytes()
     assert fa != fb
@@ -142,9 +142,10 @@ def test_reused_master_keeps_instances(tmp_path, fmu_dir):
     sc = H.load(None, [], 0.1)
     with H.make_master(fmu_dir) as m:
         m.simulate(sc, None)
-        plant, ctrl = m.master.inst["plant"], m.master.inst["controller"]
+        master = m.master
+        plant, ctrl = master.inst["plant"], master.inst["controller"]
         m.simulate(sc, None)
-        assert m.master.inst["plant"] is plant and m.master.inst["controller"] is ctrl
+        assert m.master is master and master.inst["plant"] is plant and master.inst["controller"] is ctrl
 
 
 def test_run_after_fmu_error_equals_fresh_run(tmp_path, fmu_dir):
@@ -174,7 +175,7 @@ def test_fmu_messages_are_attributed_and_survive_other_masters(fmu_dir):
         from scara_cosim.cosim.master import Master
         sc = scenario.load(None, ["experiment.stop_time=0.1", "plant.rtol=1e-300", "plant.atol=1e-300"])
         system = engines.Session("fmpy", {str(fmu_dir)!r}).prepare(sc)
-        mk = lambda: Master(system, echo=lambda line: None)
+        mk = lambda: Master(system, echo=lambda line: None)     # instantiates every component
         a = mk()
         b = mk()
         b.close(); del b; gc.collect()

@@ -66,8 +66,8 @@ def load_scenario(name_or_path: ScenarioLike = None, overrides: Overrides = None
         overrides: values by ``"SECTION.KEY"``, e.g. ``{"controller.lambda": 10, "plant.integrator": 1}``
             (or the ``--set`` texts ``["controller.lambda=10"]``), checked exactly as ``--set`` is; in the
             FMUs' units (Ts [s], lambda [1/s], angles [rad]).
-        controller_fmu: an FMU of another tool as the controller (FMI 2.0 or 3.0 Co-Simulation; a relative
-            path is relative to the working folder); the section's values are checked against its model
+        controller_fmu: an FMU of another tool as the controller (FMI 1.0, 2.0 or 3.0 Co-Simulation; a
+            relative path is relative to the working folder); the section's values are checked against its model
             description (docs/foreign.md).
         plant_fmu: the same for the plant.
 

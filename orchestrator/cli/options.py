@@ -33,7 +33,8 @@ def add_export_arguments(p: argparse.ArgumentParser, set_help: str, out_metavar:
 def add_foreign_arguments(p: argparse.ArgumentParser) -> None:
     """--controller-fmu PATH and --plant-fmu PATH: an FMU of another tool in that role."""
     p.add_argument("--controller-fmu", type=Path, metavar="PATH", default=None,
-                   help="a controller FMU of another tool in place of DsmcController.fmu (FMI 2.0 or 3.0 "
-                        "Co-Simulation; its parameters are checked against its model description)")
+                   help="a controller FMU of another tool in place of DsmcController.fmu (FMI 1.0, 2.0 or "
+                        "3.0 Co-Simulation; its parameters are checked against its model description)")
     p.add_argument("--plant-fmu", type=Path, metavar="PATH", default=None,
-                   help="a plant FMU of another tool in place of ScaraPlant.fmu (FMI 2.0 or 3.0 Co-Simulation)")
+                   help="a plant FMU of another tool in place of ScaraPlant.fmu (FMI 1.0, 2.0 or 3.0 "
+                        "Co-Simulation)")

@@ -39,7 +39,7 @@ conversion from the model descriptions. A foreign controller is stepped at t_k =
 [controller] sample_period = Ts, or sample_period_parameter = "NAME" (its parameter that
 holds Ts), else its DefaultExperiment stepSize. Its outcome is judged on the tracking error
 against [reference] (offset1, amp1, offset2, amp2, omega: the thesis' by default) and on the
-torque. result.csv then holds every Real output of every FMU.
+torque. result.csv then holds every output of every FMU (Real, then Integer, Boolean and Enumeration).
 
 SSP packages: SCENARIO may be an SSP 1.0 package (system.ssp, from export-ssp or another
 tool): its components, connections (with their unit conversions), parameter bindings and

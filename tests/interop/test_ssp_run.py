@@ -32,7 +32,9 @@ def _same_run(a, b) -> None:
     sa, sb = dict(a.summary), dict(b.summary)
     for k in ("wall_time_s", "real_time_factor"):
         sa.pop(k), sb.pop(k)
-    kinds = sa.pop("run_kind"), sb.pop("run_kind")           # what each is a run of: the package, or not
+    from scara_cosim.api import folders
+    # what each is a run of: the package, or not (a plain run of our FMUs records no run_kind)
+    kinds = [s.pop(folders.KIND_KEY, None) or folders.plain_kind(s["scenario"]) for s in (sa, sb)]
     assert {k: v for k, v in kinds[0].items() if k != "ssp"} == {k: v for k, v in kinds[1].items() if k != "ssp"}
     assert sa == sb
 
@@ -62,6 +64,8 @@ def test_the_command_runs_our_package_into_the_scenarios_result_folder(fmu_dir, 
     summaries = [json.loads((d / "summary.json").read_text()) for d in (own, ran)]
     for s in summaries:
         s.pop("wall_time_s"), s.pop("real_time_factor")
+    assert "run_kind" not in summaries[0]                      # a plain run of our FMUs: its summary as it was
+    assert summaries[1].pop("run_kind")["ssp"] is True         # the package's run says what it is a run of
     assert summaries[0] == summaries[1]
     assert summaries[0]["complete"] and summaries[0]["rows"] == 1101
     header = (ran / "result.csv").read_text().split("\n", 1)[0].split(",")

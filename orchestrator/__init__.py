@@ -30,6 +30,7 @@ if TYPE_CHECKING:      # what type checkers and IDEs see; at run time __getattr_
         available_scenarios as available_scenarios,
         build as build,
         identify as identify,
+        load_package as load_package,
         load_scenario as load_scenario,
         reproduce as reproduce,
         simulate as simulate,
@@ -44,10 +45,10 @@ if TYPE_CHECKING:      # what type checkers and IDEs see; at run time __getattr_
     )
 
 _API = ("Scenario", "ScenarioError", "ScenarioWarning", "Result", "SimulationError", "AnalysisReport",
-        "SweepTable", "ReproduceTable", "ReproduceRow", "BuiltFmus", "load_scenario", "available_scenarios",
-        "simulate", "analyze", "sweep", "reproduce", "build", "ssp_parameter_set", "study_band",
-        "study_chattering", "study_encoder", "study_delay", "study_estimators", "study_chart", "identify",
-        "IdentifyReport")
+        "SweepTable", "ReproduceTable", "ReproduceRow", "BuiltFmus", "load_scenario", "load_package",
+        "available_scenarios", "simulate", "analyze", "sweep", "reproduce", "build", "ssp_parameter_set",
+        "study_band", "study_chattering", "study_encoder", "study_delay", "study_estimators", "study_chart",
+        "identify", "IdentifyReport")
 
 __all__ = list(_API) + ["__version__"]
 

@@ -65,9 +65,9 @@ def test_using_the_api_shows_the_signatures_as_they_are():
     """docs/reference/index.md writes each function's signature out: every one must be today's."""
     import re
     text = " ".join((H_ROOT / "docs" / "reference" / "index.md").read_text().split())
-    shown = {m.group(1): m.group(0) for m in re.finditer(r"`(\w+)\((.*?)\)(?: -> [\w ]+)?`", text)
+    shown = {m.group(1): m.group(0) for m in re.finditer(r"`(\w+)\(((?:[^()`]|\([^()`]*\))*)\)(?: -> [\w ]+)?`", text)
              if m.group(1) in FUNCTIONS}
     assert len(shown) >= 14
     for name, text in shown.items():
-        assert text.strip("`").split(") ->")[0].rstrip(")") + ")" == _signature(name), name
+        assert text.strip("`").split(" -> ")[0] == _signature(name), name     # a default may hold (): roles=()
 

@@ -5,7 +5,7 @@ exports these lazily), and what every command of the CLI calls.
     res = scara_cosim.simulate("thesis-fig13", overrides={"controller.lambda": 10})
     res.data["q1"], res.units["q1"], res.summary["outcome"], res.plot("tracking")
 
-* ``runs.py``     load_scenario, simulate, build, available_scenarios;
+* ``runs.py``     load_scenario, load_package, simulate, build, available_scenarios;
 * ``studies.py``  analyze, sweep, reproduce;
 * ``result.py``   Result (what simulate returns), SimulationError;
 * ``reports.py``  the typed reports and tables (AnalysisReport, SweepTable, ReproduceTable, BuiltFmus);
@@ -31,13 +31,13 @@ from scara_cosim.api.robustness import (
     study_encoder,
     study_estimators,
 )
-from scara_cosim.api.runs import ScenarioWarning, available_scenarios, build, load_scenario, simulate
+from scara_cosim.api.runs import ScenarioWarning, available_scenarios, build, load_package, load_scenario, simulate
 from scara_cosim.api.studies import analyze, reproduce, sweep
 from scara_cosim.errors import ScenarioError
 from scara_cosim.system.scenario import Scenario
 
 __all__ = ["Scenario", "ScenarioError", "ScenarioWarning", "Result", "SimulationError", "AnalysisReport",
-           "SweepTable", "ReproduceTable", "ReproduceRow", "BuiltFmus", "load_scenario", "available_scenarios",
-           "simulate", "analyze", "sweep", "reproduce", "build", "ssp_parameter_set", "study_band",
-           "study_chattering", "study_encoder", "study_delay", "study_estimators", "study_chart", "identify",
-           "IdentifyReport"]
+           "SweepTable", "ReproduceTable", "ReproduceRow", "BuiltFmus", "load_scenario", "load_package",
+           "available_scenarios", "simulate", "analyze", "sweep", "reproduce", "build", "ssp_parameter_set",
+           "study_band", "study_chattering", "study_encoder", "study_delay", "study_estimators", "study_chart",
+           "identify", "IdentifyReport"]

@@ -56,9 +56,8 @@ def available_scenarios() -> List[str]:
 
 
 def load_scenario(name_or_path: ScenarioLike = None, overrides: Overrides = None, *,
-                  controller_fmu: Optional[PathLike] = None, plant_fmu: Optional[PathLike] = None,
-                  roles: Sequence[str] = ()) -> Any:
-    """A validated scenario, every value a run uses (defaults included), or the system of an SSP package.
+                  controller_fmu: Optional[PathLike] = None, plant_fmu: Optional[PathLike] = None) -> Scenario:
+    """A validated scenario, every value a run uses (defaults included).
 
     Args:
         name_or_path: a shipped scenario's name (``"thesis-fig25"``; ``available_scenarios()``), a .toml
@@ -71,16 +70,27 @@ def load_scenario(name_or_path: ScenarioLike = None, overrides: Overrides = None
             relative path is relative to the working folder); the section's values are checked against its model
             description (docs/foreign.md).
         plant_fmu: the same for the plant.
-        roles: for an SSP package of another tool (a .ssp archive, a package folder, a .ssd file, or a system
-            file whose ``package`` names one, read with ``load_package``): ``["controller=NAME", ...]``.
 
     Returns:
-        The resolved ``Scenario`` (``sc.controller["Ts"]``, ``sc.as_dict()``, ``sc.to_toml()``), or the
-        package's ``System``.
+        The resolved ``Scenario`` (``sc.controller["Ts"]``, ``sc.as_dict()``, ``sc.to_toml()``).
 
     Raises:
-        ScenarioError: one line naming the key, the value and what is allowed.
+        ScenarioError: one line naming the key, the value and what is allowed; an SSP package of another
+            tool, which is a system of its own (``load_package`` reads it, ``simulate`` runs it).
     """
+    sc = load(name_or_path, overrides, controller_fmu=controller_fmu, plant_fmu=plant_fmu)
+    if not isinstance(sc, Scenario):
+        raise ScenarioError(f"{name_or_path}: an SSP package of another tool is a system, not a scenario "
+                            f"of the arm: read it with load_package, or run it with simulate")
+    return sc
+
+
+def load(name_or_path: ScenarioLike = None, overrides: Overrides = None, *,
+         controller_fmu: Optional[PathLike] = None, plant_fmu: Optional[PathLike] = None,
+         roles: Sequence[str] = ()) -> Any:
+    """What ``run`` runs: a scenario (as ``load_scenario``), or the ``System`` of another tool's SSP package (a
+    .ssp archive, a package folder, a .ssd file, or a system file whose ``package`` names one; ``roles``:
+    ``["controller=NAME", ...]``, as ``load_package``)."""
     sets, values = _split(overrides)
     if isinstance(name_or_path, Scenario):
         data = name_or_path.as_dict()
@@ -96,7 +106,7 @@ def load_scenario(name_or_path: ScenarioLike = None, overrides: Overrides = None
         if plant_fmu is not None or controller_fmu is not None:
             raise ScenarioError("an SSP package brings its own FMUs: swap one in the package, or run a scenario "
                                 "with --plant-fmu/--controller-fmu")
-        return load_package(package[0], sets, values, package[1], roles)
+        return _load_package(package[0], sets, values, package[1], roles)
     return scenarios.load(None if name_or_path is None else os.fspath(name_or_path), sets, values,
                           plant_fmu=None if plant_fmu is None else os.fspath(plant_fmu),
                           controller_fmu=None if controller_fmu is None else os.fspath(controller_fmu))
@@ -129,11 +139,33 @@ def _toml_keys(path: Path) -> List[str]:
         return ["?"]                       # not a roles file: the system file's reader says what is wrong
 
 
-def load_package(path: PathLike, sets: Sequence[str] = (), values: Optional[Mapping[str, Any]] = None,
-                 system_file: Optional[PathLike] = None, roles: Sequence[str] = ()) -> Any:
-    """An SSP package as what runs it: a package of our arm (one of this project's models in it) as its
-    Scenario (the scenario that exported it, bit for bit); any other as a System read directly
-    (interop/ssp_system.py: nested systems, any number of components, no roles needed)."""
+def load_package(path: PathLike, overrides: Overrides = None, *, system_file: Optional[PathLike] = None,
+                 roles: Sequence[str] = ()) -> Any:
+    """An SSP package as what runs it (``simulate`` takes either).
+
+    Args:
+        path: a .ssp archive, an unzipped package folder, or a .ssd file.
+        overrides: values by ``"COMPONENT.VARIABLE"`` (or ``"steps.COMPONENT"`` [s], ``"experiment.stop_time"``
+            [s]), or the ``--set`` texts; for a package of our arm, by ``"SECTION.KEY"`` as for ``load_scenario``.
+        system_file: a system.toml with roles, steps, connections and the outcome (default: the one beside the
+            package, if any; docs/interop.md).
+        roles: ``["controller=NAME", ...]``, as ``--role``.
+
+    Returns:
+        A package of our arm (one of this project's models in it): the ``Scenario`` that exported it (bit for
+        bit). Any other: its ``System``, read directly (nested systems, any number of components, no roles
+        needed): ``system.components``, ``system.links``, ``system.period`` [s], ``system.stop_time`` [s].
+
+    Raises:
+        ScenarioError: one line naming what the package holds that cannot run, and the remedy.
+    """
+    sets, values = _split(overrides)
+    return _load_package(path, sets, values, system_file, roles)
+
+
+def _load_package(path: PathLike, sets: Sequence[str] = (), values: Optional[Mapping[str, Any]] = None,
+                  system_file: Optional[PathLike] = None, roles: Sequence[str] = ()) -> Any:
+    """``load_package`` with the overrides split into ``--set`` texts and values."""
     from scara_cosim.interop import ssp_options, ssp_scenario, ssp_system
     p = Path(os.fspath(path))
     beside = ssp_options.beside(p)
@@ -203,7 +235,7 @@ def simulate(scenario: ScenarioLike = None, *, overrides: Overrides = None, out:
     from scara_cosim import engines
     from scara_cosim.cosim import results
     from scara_cosim.system.model import System
-    sc = scenario if isinstance(scenario, System) and overrides is None else load_scenario(
+    sc = scenario if isinstance(scenario, System) and overrides is None else load(
         scenario, overrides, controller_fmu=controller_fmu, plant_fmu=plant_fmu)
     if isinstance(sc, System):
         if adaptive_stop:

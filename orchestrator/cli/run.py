@@ -93,10 +93,10 @@ def register(sub) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from scara_cosim import api
-    from scara_cosim.api import folders
+    from scara_cosim.api import folders, runs
 
     sets = list(args.sets) + ([] if args.stop_time is None else [f"experiment.stop_time={args.stop_time!r}"])
-    sc = api.load_scenario(args.scenario, sets, controller_fmu=args.controller_fmu, plant_fmu=args.plant_fmu,
+    sc = runs.load(args.scenario, sets, controller_fmu=args.controller_fmu, plant_fmu=args.plant_fmu,
                            roles=args.roles)
     out = args.out if args.out is not None else folders.default_run_folder(sc, args.engine)
     echo = (lambda line: None) if args.quiet else (lambda line: print(line, file=sys.stderr))

@@ -51,7 +51,7 @@ from scara_cosim.cosim.master import RunInfo, open_file
 from scara_cosim.errors import UserError
 from scara_cosim.interop import ssp
 from scara_cosim.interop.libcosim_observer import Samples as _Samples, last_error as _last_error
-from scara_cosim.interop.libcosim_package import check_package as check_package
+from scara_cosim.interop.libcosim_package import check_package as check_package, package_refusal
 from scara_cosim.system import ours
 from scara_cosim.system.model import System
 
@@ -220,19 +220,6 @@ def wire_by_hand(system: System) -> Execution:
             if not ok:
                 raise RuntimeError(f"libcosim: cannot set {c.name}.{name} = {value!r}: {_last_error()}")
     return ex
-
-
-def package_refusal(system: System) -> Optional[str]:
-    """Why libcosim cannot run a system read from a package as we read it (None: it can)."""
-    run = system.source
-    o = run.options
-    if o.connections or o.steps or o.sample_period is not None or o.sample_period_parameter is not None:
-        return (f"{run.path}: --engine libcosim runs the package as libcosim reads it; the connections and steps "
-                f"given on top of it ({o.file or '--set'}) are ours only: run it with --engine fmpy")
-    if any("." in c.name for c in system.components):
-        return (f"{run.path}: libcosim 0.11 reads no nested system (its components need a source): run it "
-                f"with --engine fmpy")
-    return None
 
 
 def from_package(system: System) -> Execution:
@@ -459,7 +446,11 @@ class LibcosimMaster:
         self.files = {c.name: open_file(c) for c in system.components}
         for f in self.files.values():
             ssp.require_fmi2(f, "libcosim 0.11")
-        self.wiring = "package" if wiring == "ssp" and hasattr(system.source, "libcosim_step") else wiring
+        from_a_package = hasattr(system.source, "libcosim_step")
+        if wiring == "package" and not from_a_package:
+            raise UserError(f"libcosim wiring 'package' runs another tool's SSP package as libcosim reads it: "
+                            f"{system.name} was not read from one (use 'ssp' or 'manual')")
+        self.wiring = "package" if wiring == "ssp" and from_a_package else wiring
         self.echo = echo if echo is not None else (lambda line: print(line, file=sys.stderr))
         set_log_level(log_level)
 

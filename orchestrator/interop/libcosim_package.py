@@ -8,7 +8,7 @@ process.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any, Dict
+from typing import Any, Dict, Optional
 
 from scara_cosim.errors import UserError
 from scara_cosim.fmi_runtime import spec
@@ -81,3 +81,16 @@ def _ours_in(zf: Any, ssd: bytes) -> Dict[str, str]:
         if model in ours.MODELS and ours.AUTHOR in (md.get("author"), md.get("generationTool")):
             out[str(comp.get("name"))] = str(model)
     return out
+
+
+def package_refusal(system: Any) -> Optional[str]:
+    """Why libcosim cannot run a ``System`` read from another tool's package as we read it (None: it can)."""
+    run = system.source
+    o = run.options
+    if o.connections or o.steps or o.sample_period is not None or o.sample_period_parameter is not None:
+        return (f"{run.path}: --engine libcosim runs the package as libcosim reads it; the connections and steps "
+                f"given on top of it ({o.file or '--set'}) are ours only: run it with --engine fmpy")
+    if any("." in c.name for c in system.components):
+        return (f"{run.path}: libcosim 0.11 reads no nested system (its components need a source): run it "
+                f"with --engine fmpy")
+    return None

@@ -30,7 +30,7 @@ import ssp_packages as P
 
 from scara_cosim import api
 from scara_cosim.cli.main import main
-from scara_cosim.errors import UserError
+from scara_cosim.errors import ScenarioError, UserError
 from scara_cosim.interop import ssp_flat, ssp_source, ssp_system
 
 needs_gcc = pytest.mark.skipif(F.gcc() is None, reason="gcc is not installed: the C FMUs cannot be compiled")
@@ -481,7 +481,9 @@ def test_a_system_file_with_more_than_roles_reads_even_a_package_of_our_models_a
     path = P.write(tmp_path / "ours.ssp", P.ssd(s, stop=0.1, base_step=0.01), {"p.fmu": fmu, "c.fmu": other})
     (tmp_path / "ours.toml").write_text('[roles]\ncontroller = "c"\n[connections]\n"c.x" = "arm.q1"\n'
                                         '"arm.u" = "c.y"\n', encoding="utf-8")
-    system = api.load_scenario(str(path))
+    system = api.load_package(str(path))
+    with pytest.raises(ScenarioError, match="an SSP package of another tool is a system, not a scenario"):
+        api.load_scenario(str(path))
     assert [(k.src, k.src_var, k.dst, k.dst_var) for k in system.links] == [("arm", "q1", "c", "x"),
                                                                            ("c", "y", "arm", "u")]
     assert system.component("c").role == "controller"

@@ -52,14 +52,14 @@ def item_libcosim(cfg: Config) -> Dict[str, Any]:
         info = m.run(system, r)
         assert info.completed, info.message
         rec["ours"] = r.array()
-    for wiring in le.WIRINGS:
+    for wiring in ("ssp", "manual"):
         r = Recorder()
         with le.LibcosimMaster(lsys, wiring=wiring, echo=quiet) as lm:
             info = lm.run(lsys, r)
         assert info.completed, info.message
         rec[wiring] = r.array()
     diffs = {}
-    for wiring in le.WIRINGS:
+    for wiring in ("ssp", "manual"):
         a, b = rec["ours"], rec[wiring]
         diffs[wiring] = float(np.max(np.abs(a - b))) if a.shape == b.shape else float("inf")
     agree = all(d <= 1e-9 for d in diffs.values())

@@ -13,7 +13,8 @@ models are checked to be finite numbers as they are read, before any input is se
 Buffers: one row of doubles holds every column of the result table; each component's Real outputs are
 read straight into its slice of the row, and an input set from outputs that lie side by side in the
 same order is set from that slice (no copy); otherwise the values are gathered into a small array,
-through the link's transform where it has one.  The reference and error columns (a tracking outcome)
+through the link's transform where it has one (an Integer, Enumeration or Boolean value through its link's
+mapping table).  The reference and error columns (a tracking outcome)
 are computed into the row before it is recorded.
 
 Times come from indices, each component's from its own grid: (k N_i + j) h_i (a delay point:
@@ -177,6 +178,8 @@ def _getter(kind: str, q: int) -> Getter:
             return sy.components[q].delay
         if kind in ("factor", "offset"):
             return getattr(sy.links[q], kind)
+        if kind == "table":
+            return dict(sy.links[q].table)
         if kind in ("ref.offset", "ref.amp", "ref.omega"):
             return getattr(sy.outcome.references[q], kind[4:])
         if kind in ("ref.source.factor", "ref.source.offset"):
@@ -291,7 +294,11 @@ def build(system: System, plan: Plan, calls: Sequence[Calls], layout: Layout, ro
             src = src_expr(k.src, k.src_var)
             if src is None:
                 raise ValueError(f"link {k}: its source is neither read nor a column of the row")
-            if fam == "Boolean":
+            if k.table:            # a mapping table: a value it does not list passes as it is
+                w.value(f"LTM{name}_{q}", _getter("table", li), system)
+                x = f"({src} != 0)" if fam == "Boolean" else src
+                w.line(depth, f"BTS{name}[{q}] = LTM{name}_{q}.get({x}, {x})")
+            elif fam == "Boolean":
                 w.line(depth, f"BTS{name}[{q}] = {src} != 0")
             elif not k.identity:
                 w.value(f"LTA{name}_{q}", _getter("factor", li), system)

@@ -258,7 +258,7 @@ class _Run:
             for fam in dict.fromkeys(x for x in fams if x not in typed.REAL_FAMILIES):
                 group = [li for li, x in zip(lis, fams) if x == fam]
                 values = [typed.convert(self._source(reads, row, layout, links[li], False), fam, links[li].factor,
-                                        links[li].offset) for li in group]
+                                        links[li].offset, links[li]) for li in group]
                 vrs_t = (ctypes.c_uint * len(group))(*(f.vr(links[li].dst_var) for li in group))
                 buf = (typed.ctype(reads.versions[i], fam) * len(group))(*values)
                 self._raw(i, calls[i], fam, 1, vrs_t, buf)

@@ -126,7 +126,9 @@ def _loop(system: System, master: Any) -> Dict[str, Any]:
         "sample_period": system.period,
         "sample_period_source": system.period_source,
         "connections": {f"{k.dst}.{k.dst_var}": f"{k.src}.{k.src_var}" + (
-            f" * {k.factor:.17g} + {k.offset:.17g}" if not k.identity else "") for k in system.links},
+            f" * {k.factor:.17g} + {k.offset:.17g}" if (k.factor, k.offset) != (1.0, 0.0) else "") + (
+            " mapped " + ", ".join(f"{_value(a)} -> {_value(b)}" for a, b in k.table) if k.table else "")
+            for k in system.links},
         "components": components,
     }
     ctrl = system.by_role("controller")
@@ -138,3 +140,8 @@ def _loop(system: System, master: Any) -> Dict[str, Any]:
         out["sample_semantics"] = ("direct feedthrough: the torque computed from y(t_k) acts from t_k" if feed else
                                    "no direct feedthrough: the torque of y(t_k) acts from t_(k+1)")
     return out
+
+
+def _value(x: Any) -> str:
+    """A mapping table's value as the summary shows it (a Boolean as true or false)."""
+    return str(x).lower() if isinstance(x, bool) else str(x)

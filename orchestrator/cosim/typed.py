@@ -9,8 +9,9 @@ char (unsigned: 0 or 1), FMI 2.0 Integer and Boolean int, FMI 3.0 the sized type
 A component's outputs of these families that are recorded (columns) or drive an input are read together,
 one call per family, into a buffer of that C type, at every point where the component's Real outputs are
 read; a recorded one is copied into the row as a double.  An input of such a family is set from its link's
-source as it is (an integer as an integer, a Boolean as true or false: ``!= 0``); a Real source reaches a
-Float32 input through its link's transform.  Which kinds a link may join is ``system.model.link_problem``.
+source as it is (an integer as an integer, a Boolean as true or false: ``!= 0``), or through its link's
+mapping table (an SSP mapping transformation); a Real source reaches a Float32 input through its link's
+transform.  Which kinds a link may join is ``system.model.link_problem``.
 """
 from __future__ import annotations
 
@@ -107,10 +108,11 @@ def source_value(reads: Reads, row: Any, pos: Dict[Tuple[str, str], int], src: s
     return None if col is None else row[col]
 
 
-def convert(value: Any, fam: str, factor: float = 1.0, offset: float = 0.0) -> Any:
-    """``value`` as an input of family ``fam`` takes it (a Real one through the link's transform)."""
+def convert(value: Any, fam: str, factor: float = 1.0, offset: float = 0.0, link: Any = None) -> Any:
+    """``value`` as an input of family ``fam`` takes it (a Real one through the link's transform; an Integer,
+    Enumeration or Boolean one through ``link``'s mapping table, when it has one)."""
     if fam == "Boolean":
-        return value != 0
+        return bool(link.mapped(value != 0)) if link is not None and link.table else value != 0
     if fam in ("Float32", "Float64", "Real"):
         return factor * value + offset if (factor, offset) != (1.0, 0.0) else value
-    return int(value)
+    return int(link.mapped(value)) if link is not None and link.table else int(value)

@@ -159,8 +159,7 @@ def open_foreign(path: Path, role: str, interface: str = "cs") -> FmuFile:
     pythonfmu_exit.install()
     info = foreign.describe(path, role, interface)
     md_path = Path(path)
-    from fmpy import read_model_description
-    md = read_model_description(str(md_path))
+    md, _ = foreign.model_description(md_path)
     folder = platform_tuple if md.fmiVersion.startswith("3.") else platform
     kind = md.modelExchange if interface == "me" else md.coSimulation
     binary = f"binaries/{folder}/{kind.modelIdentifier}{sharedLibraryExtension}"

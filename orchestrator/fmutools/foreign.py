@@ -11,6 +11,7 @@ from __future__ import annotations
 import difflib
 import hashlib
 import math
+import re
 import xml.etree.ElementTree as ET
 import zipfile
 from dataclasses import dataclass, field
@@ -68,6 +69,7 @@ class FmuInfo:
     pythonfmu: bool = False
     author: str = ""
     variable_step: bool = True                  # canHandleVariableCommunicationStepSize
+    tolerated: Tuple[str, ...] = ()             # what its model description gets wrong and is read through
 
     def names(self, causality: str) -> List[str]:
         """Names of the variables of ``causality`` (model description order)."""
@@ -126,6 +128,36 @@ def _start(kind: str, raw: Any) -> Any:
 _CACHE: Dict[Tuple[str, float, int, str], FmuInfo] = {}
 
 
+def model_description(path: Path) -> Tuple[Any, Tuple[str, ...]]:
+    """(fmpy's model description of the FMU at ``path``, what it gets wrong and is read through): validated by
+    fmpy (its schema and its checks), but for two slips of exporting tools that change nothing the master
+    does: a name that local variables only share (FMI 1.0 "internal": no connection, binding or column can
+    name them; the first is kept), and a variable that is not Real declared "continuous" (read as
+    "discrete").  Anything else raises fmpy's exception."""
+    from fmpy import read_model_description
+    from fmpy.model_description import ValidationError
+    from fmpy.validation import validate_model_description
+    try:
+        return read_model_description(str(path)), ()
+    except ValidationError:
+        md = read_model_description(str(path), validate=False)
+        problems = validate_model_description(md)
+        local = {}
+        for v in md.modelVariables:
+            local[v.name] = local.get(v.name, True) and (v.causality or "local") in ("local", "internal")
+        kept = []
+        for text in problems:
+            m = re.match(r'The variable name "(.*)" \(line \d+\) is not unique\.$', text)
+            if m is not None and local.get(m.group(1)):
+                kept.append(text)
+            elif re.match(r'The variable ".*" \(line \d+\) is of type \w+ and must have variability != '
+                          r'"continuous"\.$', text):
+                kept.append(text)
+        if len(kept) != len(problems):
+            raise
+        return md, tuple(kept)
+
+
 def describe(path: Path, role: str = "FMU", interface: str = "cs") -> FmuInfo:
     """Read ``path``'s model description (cached by path, mtime, size and interface); UserError when it is
     not a usable FMU of ``interface``: "cs" an FMI 1.0, 2.0 or 3.0 Co-Simulation FMU, "me" an FMI 2.0 or 3.0
@@ -141,9 +173,8 @@ def describe(path: Path, role: str = "FMU", interface: str = "cs") -> FmuInfo:
     key = (str(path.resolve()), st.st_mtime, st.st_size, interface)
     if key in _CACHE:
         return _CACHE[key]
-    from fmpy import read_model_description
     try:
-        md = read_model_description(str(path))
+        md, tolerated = model_description(path)
     except zipfile.BadZipFile:
         raise UserError(f"{role} FMU {path} is not an FMU archive (not a zip file, or truncated)") from None
     except Exception as exc:      # fmpy raises plain exceptions for a missing or invalid XML
@@ -163,6 +194,8 @@ def describe(path: Path, role: str = "FMU", interface: str = "cs") -> FmuInfo:
     types = {t.name: t for t in (md.typeDefinitions or [])}
     variables: Dict[str, Var] = {}
     for v in md.modelVariables:
+        if v.name in variables:          # a name local variables share (``model_description``): the first kept
+            continue
         declared = v.declaredType if v.declaredType is not None else types.get(getattr(v, "declaredType", None))
         kind = _type(v.type)
         unit_name = v.unit or (declared.unit if declared is not None else None)
@@ -177,7 +210,8 @@ def describe(path: Path, role: str = "FMU", interface: str = "cs") -> FmuInfo:
             items = tuple((it.name, int(it.value)) for it in declared.items)
         lo = _float(v.min) if v.min is not None else _float(declared.min if declared is not None else None)
         hi = _float(v.max) if v.max is not None else _float(declared.max if declared is not None else None)
-        variables[v.name] = Var(v.name, int(v.valueReference), kind, v.causality or "local", v.variability or "",
+        variability = "discrete" if v.variability == "continuous" and kind != "Real" else v.variability or ""
+        variables[v.name] = Var(v.name, int(v.valueReference), kind, v.causality or "local", variability,
                                 _start(kind, v.start), lo, hi, unit, items, v.description or "", v.type)
     feed: Dict[str, Optional[List[str]]] = {}
     for u in md.outputs or []:
@@ -194,7 +228,7 @@ def describe(path: Path, role: str = "FMU", interface: str = "cs") -> FmuInfo:
     info = FmuInfo(path, sha256(path), md.fmiVersion, md.modelName, md.guid or md.instantiationToken or "",
                    tool, variables, step if step and step > 0 else None, feed,
                    pythonfmu="resources/slavemodule.txt" in names, author=md.author or "",
-                   variable_step=variable_step)
+                   variable_step=variable_step, tolerated=tolerated)
     _CACHE[key] = info
     return info
 

@@ -30,10 +30,12 @@ to the same ``results.ResultSink``.  Rows are the fastest components' communicat
 component's columns hold what it output at its last step.  FMU log messages go to libcosim's own log
 (stderr, warnings and above); summary.json's fmu_log is empty.
 
-libcosim 0.11 loads FMI 2.0 FMUs only, aborts the process on Enumeration variables (they are left out of
-the package it runs: they keep their start values), and aborts it (std::terminate) when an FMU returns
-fmi2Fatal from fmi2ExitInitializationMode, i.e. refuses a parameter value: every value is checked with the
-FMUs' own rules before libcosim sees it (a scenario's by scenario.load, an SSP package's by ``check_package``).
+libcosim 0.11 loads FMI 2.0 FMUs only (FMI 1.0 too from a package it reads itself), aborts the process on
+Enumeration variables (they are left out of the package it runs: they keep their start values; a package
+that writes one is refused), applies no mapping transformation (a package with one is refused), and aborts
+it (std::terminate) when an FMU returns fmi2Fatal from fmi2ExitInitializationMode, i.e. refuses a parameter
+value: every value is checked with the FMUs' own rules before libcosim sees it (a scenario's by
+scenario.load, an SSP package's by ``check_package``).
 """
 from __future__ import annotations
 
@@ -51,7 +53,7 @@ from scara_cosim.cosim.master import RunInfo, open_file
 from scara_cosim.errors import UserError
 from scara_cosim.interop import ssp
 from scara_cosim.interop.libcosim_observer import Samples as _Samples, last_error as _last_error
-from scara_cosim.interop.libcosim_package import check_package as check_package
+from scara_cosim.interop.libcosim_package import PACKAGE_FMI, check_package as check_package, package_refusal
 from scara_cosim.system import ours
 from scara_cosim.system.model import System
 
@@ -220,19 +222,6 @@ def wire_by_hand(system: System) -> Execution:
             if not ok:
                 raise RuntimeError(f"libcosim: cannot set {c.name}.{name} = {value!r}: {_last_error()}")
     return ex
-
-
-def package_refusal(system: System) -> Optional[str]:
-    """Why libcosim cannot run a system read from a package as we read it (None: it can)."""
-    run = system.source
-    o = run.options
-    if o.connections or o.steps or o.sample_period is not None or o.sample_period_parameter is not None:
-        return (f"{run.path}: --engine libcosim runs the package as libcosim reads it; the connections and steps "
-                f"given on top of it ({o.file or '--set'}) are ours only: run it with --engine fmpy")
-    if any("." in c.name for c in system.components):
-        return (f"{run.path}: libcosim 0.11 reads no nested system (its components need a source): run it "
-                f"with --engine fmpy")
-    return None
 
 
 def from_package(system: System) -> Execution:
@@ -422,10 +411,11 @@ def check(system: System) -> None:
     start value (see ``enumerations``)."""
     _require()
     ssp.timing(system)
-    if hasattr(system.source, "libcosim_step"):
+    if hasattr(system.source, "libcosim_step"):     # a package, which libcosim reads and wires itself
         why = package_refusal(system)
         if why:
             raise UserError(why)
+        return
     for c in system.components:
         problem = ssp.fmi2_problem(c.info.path, c.info.fmi_version, c.info.model_name, "libcosim 0.11")
         if problem:              # the refusal of LibcosimMaster (ssp.require_fmi2), before anything is opened
@@ -457,9 +447,10 @@ class LibcosimMaster:
         if wiring not in WIRINGS:
             raise UserError(f"libcosim wiring {wiring!r} is not one of {', '.join(WIRINGS)}")
         self.files = {c.name: open_file(c) for c in system.components}
-        for f in self.files.values():
-            ssp.require_fmi2(f, "libcosim 0.11")
         self.wiring = "package" if wiring == "ssp" and hasattr(system.source, "libcosim_step") else wiring
+        for f in self.files.values():
+            if self.wiring != "package" or f.model_description.fmiVersion not in PACKAGE_FMI:
+                ssp.require_fmi2(f, "libcosim 0.11")
         self.echo = echo if echo is not None else (lambda line: print(line, file=sys.stderr))
         set_log_level(log_level)
 

@@ -1,5 +1,5 @@
 """An SSP package's parameter values checked with our FMUs' own rules before libcosim loads it (used by
-libcosim_engine.open_ssp).
+libcosim_engine.open_ssp), and what of a package libcosim cannot run as we read it (``package_refusal``).
 
 libcosim 0.11.2 runs fmi2ExitInitializationMode on a worker thread without catching the error: an FMU
 that refuses its parameters there (fmi2Fatal) makes libcosim call std::terminate, which aborts the whole
@@ -8,12 +8,15 @@ process.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any, Dict
+from typing import Any, Dict, Optional
 
 from scara_cosim.errors import UserError
 from scara_cosim.fmi_runtime import spec
 from scara_cosim.interop import ssp
 from scara_cosim.system import ours
+from scara_cosim.system.model import System
+
+PACKAGE_FMI = ("1.0", "2.0")       # the FMI versions libcosim reads from a package itself
 
 
 def check_package(path: Path) -> None:
@@ -81,3 +84,31 @@ def _ours_in(zf: Any, ssd: bytes) -> Dict[str, str]:
         if model in ours.MODELS and ours.AUTHOR in (md.get("author"), md.get("generationTool")):
             out[str(comp.get("name"))] = str(model)
     return out
+
+
+def package_refusal(system: System) -> Optional[str]:
+    """Why libcosim cannot run a system read from a package as we read it (None: it can)."""
+    run = system.source
+    o = run.options
+    if o.connections or o.steps or o.sample_period is not None or o.sample_period_parameter is not None:
+        return (f"{run.path}: --engine libcosim runs the package as libcosim reads it; the connections and steps "
+                f"given on top of it ({o.file or '--set'}) are ours only: run it with --engine fmpy")
+    if any("." in c.name for c in system.components):
+        return (f"{run.path}: libcosim 0.11 reads no nested system (its components need a source): run it "
+                f"with --engine fmpy")
+    for c in system.components:
+        if c.interface == "me":
+            return (f"{run.path}: component {c.name} is a Model Exchange FMU, and libcosim runs Co-Simulation FMUs "
+                    f"only: run it with --engine fmpy")
+        if c.info.fmi_version not in PACKAGE_FMI:
+            return (f"{run.path}: component {c.name} is an FMI {c.info.fmi_version} FMU; libcosim 0.11 reads FMI "
+                    f"{' and '.join(PACKAGE_FMI)} FMUs from a package: run it with --engine fmpy")
+    if run.enumerations:
+        return (f"{run.path}: the package writes an Enumeration ({run.enumerations[0]}), on which libcosim 0.11's "
+                f"SSP parser aborts the process: run it with --engine fmpy")
+    mapped = next((k for k in system.links if k.table), None)
+    if mapped is not None:
+        return (f"{run.path}: libcosim 0.11 applies no mapping transformation (the connection into "
+                f"{mapped.dst}.{mapped.dst_var} would carry {mapped.src}.{mapped.src_var} unmapped): run it with "
+                f"--engine fmpy")
+    return None

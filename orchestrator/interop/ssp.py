@@ -91,7 +91,8 @@ def connections(system: System) -> Tuple[Tuple[str, str, str, str], ...]:
 
 def transformations(system: System) -> Dict[Tuple[str, str, str, str], Tuple[float, float]]:
     """The connections that transform their value: connection -> (factor, offset), end = factor * start + offset."""
-    return {(k.src, k.src_var, k.dst, k.dst_var): (k.factor, k.offset) for k in system.links if not k.identity}
+    return {(k.src, k.src_var, k.dst, k.dst_var): (k.factor, k.offset) for k in system.links
+            if (k.factor, k.offset) != (1.0, 0.0)}
 
 
 def source_name(c: Component) -> str:

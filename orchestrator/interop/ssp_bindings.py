@@ -69,6 +69,7 @@ class Bindings:
     unmatched: Dict[Tuple[str, str], List[str]]         # (member, system) -> names of a binding that match nothing
     unmatched_hint: Dict[Tuple[str, str], str]
     undeclared: Dict[str, str]                            # unit -> where it was first met
+    enumerations: List[str]                               # the Enumeration connectors and values the package writes
 
     def convert(self, src: Optional[str], dst: Optional[str], table: Dict[str, Unit], what: str) -> Tuple[float, float]:
         """ssp_units.conversion, but a unit declared nowhere (many tools write units they do not declare) is
@@ -194,6 +195,8 @@ class Bindings:
     def value(self, entry: str, label: str, typed: Any, tr: Any, conn: Connector, units: Dict[str, Unit]) -> Any:
         kind = TYPES.get(local(typed), local(typed))
         text = typed.get("value")
+        if kind == "Enumeration":
+            self.enumerations.append(f"{label} ({entry})")
         if kind not in ("Real", "Integer", "Boolean", "Enumeration", "String"):
             raise self.fail(entry, f"{label} is a {local(typed)} value: readable are Real, Integer, Boolean, "
                                    f"Enumeration and String")

@@ -100,6 +100,7 @@ class Flat:
     oms_step: Optional[float]          # oms:FixedStepMaster stepSize
     algorithm: Optional[str]           # this project's own master annotation (our export), else None
     osp: bool                          # the package names libcosim's fixed-step algorithm
+    enumerations: List[str] = field(default_factory=list)     # its Enumeration connectors and parameter values
     notes: List[str] = field(default_factory=list)
     warnings: List[str] = field(default_factory=list)
 
@@ -119,6 +120,7 @@ class _Reader(Bindings):
         self.unmatched_hint: Dict[Tuple[str, str], str] = {}
         self.undeclared: Dict[str, str] = {}
         self.visiting: List[str] = []
+        self.enumerations: List[str] = []
 
     def fail(self, member: str, text: str) -> UserError:
         return UserError(f"{self.src.name}: {member}: {text}")
@@ -237,6 +239,8 @@ class _Reader(Bindings):
                 raise self.fail(member, f"connector {owner + '.' if owner else ''}{c.get('name')} of a system has "
                                         f"no type (ssc:Real, ssc:Integer, ...)")
             return default
+        if TYPES[local(typed[0])] == "Enumeration":
+            self.enumerations.append(f"connector {owner + '.' if owner else ''}{c.get('name')} ({member})")
         return TYPES[local(typed[0])]
 
     def connector(self, owner: str, name: str, member: str, text: str) -> Connector:
@@ -416,4 +420,5 @@ def read(src: Source) -> Flat:
     own = root.find(f".//{{{MASTER_NS}}}Master")
     return Flat(src, version, root.get("name") or "", system.get("name") or "", r.comps, hops, open_inputs,
                 start, None if stop is None else float(stop), base, _oms_step(root),
-                None if own is None else str(own.get("algorithm")), osp, warnings=r.unmatched_warnings())
+                None if own is None else str(own.get("algorithm")), osp, r.enumerations,
+                warnings=r.unmatched_warnings())

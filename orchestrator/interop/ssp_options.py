@@ -7,6 +7,8 @@ A system file (every key optional)::
     start_time = 0.0               # only 0: run a package whose startTime is not 0 from t = 0
     sample_period = 0.01           # [s] the controller's step (needs roles.controller)
     sample_period_parameter = "Ts" # or: the controller's parameter that holds its sample period (its step)
+    step_size = 0.01               # [s] the base step, as an osp:FixedStepAlgorithm baseStepSize (libcosim's
+                                   # step_size): every component's step that steps.NAME does not give
     algorithm = "jacobi"           # or "gauss-seidel" (default: the package's, else jacobi)
 
     [roles]                        # the sampled-data loop: which component is which
@@ -25,10 +27,10 @@ A system file (every key optional)::
 
     [outcome]                      # as a scenario's [outcome]: rule, tracked, reference, commands, bound
 
-``--set`` takes the same: ``experiment.stop_time=10``, ``master.algorithm=gauss-seidel``,
-``steps.NAME=0.001``, ``COMPONENT.VARIABLE=value`` (a component by its name, or by its role:
-``controller.step=0.02`` is the controller's step, ``controller.k=2`` its parameter k).  ``--role
-controller=NAME`` gives a role.  A file with only a ``[roles]`` table of ``plant_step`` is the older roles
+``--set`` takes the same: ``experiment.stop_time=10``, ``experiment.step_size=0.01``,
+``master.algorithm=gauss-seidel``, ``steps.NAME=0.001``, ``COMPONENT.VARIABLE=value`` (a component by its
+name, or by its role: ``controller.step=0.02`` is the controller's step, ``controller.k=2`` its parameter k).
+``--role controller=NAME`` gives a role.  A file with only a ``[roles]`` table of ``plant_step`` is the older roles
 file of our arm's packages (``ssp_roles``).
 """
 from __future__ import annotations
@@ -41,8 +43,8 @@ from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple
 
 from scara_cosim.errors import UserError
 
-TOP_KEYS = ("package", "stop_time", "start_time", "sample_period", "sample_period_parameter", "algorithm", "roles",
-            "steps", "values", "connections", "outcome")
+TOP_KEYS = ("package", "stop_time", "start_time", "step_size", "sample_period", "sample_period_parameter", "algorithm",
+            "roles", "steps", "values", "connections", "outcome")
 ROLE_KEYS = ("controller", "plant", "disturbances", "sample_period")
 ALGORITHMS = ("jacobi", "gauss-seidel")
 
@@ -54,6 +56,8 @@ class Options:
     file: Optional[Path] = None
     stop_time: Optional[float] = None
     start_time: Optional[float] = None
+    step_size: Optional[float] = None           # [s] the base step given (osp:FixedStepAlgorithm baseStepSize's)
+    step_size_source: str = ""
     sample_period: Optional[float] = None
     sample_period_parameter: Optional[str] = None
     algorithm: Optional[str] = None
@@ -127,9 +131,11 @@ def read(package: Path, system_file: Optional[Path], sets: Sequence[str], overri
     data = read_file(f) if (system_file is not None or is_system_file(f)) else {}
     o = Options(file=f if data or system_file is not None else None)
     w = str(f)
-    for key in ("stop_time", "sample_period"):
+    for key in ("stop_time", "sample_period", "step_size"):
         if key in data:
             setattr(o, key, _seconds(f"{w}: {key}", data[key]))
+    if o.step_size is not None:
+        o.step_size_source = f"step_size in {f.name}"
     if "start_time" in data:
         if data["start_time"] != 0:
             raise UserError(f"{w}: start_time = {data['start_time']!r}: the master starts at t = 0 (only 0)")
@@ -219,6 +225,8 @@ def _set(o: Options, text: str, comps: Sequence[str]) -> None:
     where = f"--set {text}"
     if key == "experiment.stop_time":
         o.stop_time = _seconds(where, value)
+    elif key == "experiment.step_size":
+        o.step_size, o.step_size_source = _seconds(where, value), "--set experiment.step_size"
     elif key == "master.algorithm":
         o.algorithm = _algorithm(where, value)
     elif key == "sample_period":
@@ -307,7 +315,7 @@ def to_toml(package: Path, o: Options) -> str:
     """A system file that runs the package as ``o`` says (scenario.toml of a package's run)."""
     import tomli_w
     data: Dict[str, Any] = {"package": str(Path(package).resolve())}
-    for key in ("stop_time", "start_time", "sample_period", "sample_period_parameter", "algorithm"):
+    for key in ("stop_time", "start_time", "step_size", "sample_period", "sample_period_parameter", "algorithm"):
         if getattr(o, key) is not None:
             data[key] = getattr(o, key)
     if o.roles or o.disturbances:

@@ -9,7 +9,8 @@ roles, extra connections, the sample period, the outcome, values, steps, the alg
 
 * **Steps**, each component's, first found wins: ``steps.NAME`` (system.toml or --set); for the
   controller role, ``sample_period``; its ``osp:StepSizeHint`` (as libcosim reads it: a whole number,
-  at least 1, of the base step when there is one); the ``osp:FixedStepAlgorithm baseStepSize``;
+  at least 1, of the base step when there is one); the base step: ``step_size`` given (system.toml or
+  ``--set experiment.step_size``), else the ``osp:FixedStepAlgorithm baseStepSize``;
   OMSimulator's ``oms:FixedStepMaster stepSize``; its FMU's DefaultExperiment ``stepSize``.  The
   summary's ``package.steps`` says which for each.  The period is the shortest common multiple.
 * **Algorithm**: this project's own annotation (our export's), else ``algorithm`` given, else Jacobi:
@@ -21,8 +22,16 @@ roles, extra connections, the sample period, the outcome, values, steps, the alg
 * **Results**: every component's Real outputs, ``component.variable``; the outcome "none" (completed,
   or failed naming the component, call and time) unless ``[outcome]`` names tracked signals.
 
-What the master cannot run yet is refused in one line naming it (``refusal``): FMI 1.0 components,
-Model Exchange FMUs of other tools, links of other types than Real, mapping transformations.
+* **Components** run as their FMUs are: FMI 1.0, 2.0 and 3.0 Co-Simulation; an FMI 2.0 or 3.0 Model
+  Exchange FMU (``implementation="ModelExchange"``, or "any" and it has no Co-Simulation interface) is
+  integrated by the master (cosim/me_component.py).
+* **Links** carry Real, Integer, Boolean and Enumeration values; a mapping transformation (Integer,
+  Boolean, Enumeration) is the link's table, applied at every exchange (a value it does not list passes
+  as it is).
+
+What the master cannot run is refused in one line naming it, with the remedy (``refusal``): an FMI 1.0
+Model Exchange FMU, an interface the FMU does not have, a component without a binary for this platform,
+a mapping table on Real values or naming an item its enumeration does not have.
 """
 from __future__ import annotations
 
@@ -35,10 +44,10 @@ from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple
 from scara_cosim.errors import UserError
 from scara_cosim.interop import ssp_flat, ssp_options
 from scara_cosim.interop.ssp_source import Source
-from scara_cosim.system.model import Column, Component, Link, System, default_order
+from scara_cosim.system.model import Column, Component, Link, System, default_order, link_problem
 
-RUN_FMI = ("2.0", "3.0")              # the FMI versions the master runs
-RUN_TYPES = ("Real",)                 # the types of links the master runs
+RUN_FMI = ("1.0", "2.0", "3.0")       # the FMI versions of Co-Simulation FMUs the master runs
+ME_FMI = ("2.0", "3.0")               # the FMI versions of Model Exchange FMUs it integrates
 DEFAULT_STOP = 1.0
 
 
@@ -55,14 +64,17 @@ class PackageRun:
     kind: str
     members: Dict[str, str] = field(default_factory=dict)      # component -> its FMU in the package
     base_step: Optional[float] = None                           # osp:FixedStepAlgorithm baseStepSize [s]
+    enumerations: Tuple[str, ...] = ()                          # its Enumeration connectors and values
 
     def to_toml(self) -> str:
         """A system file that runs the same system again (``scara-cosim run scenario.toml``)."""
         return ssp_options.to_toml(self.path, self.options)
 
     def libcosim_step(self) -> Optional[int]:
-        """The base step [ns] libcosim needs for this package: None when it names its own
-        (osp:FixedStepAlgorithm), else the shortest of the components' steps."""
+        """The base step [ns] libcosim needs for this package: the step_size given, else None when it names its
+        own (osp:FixedStepAlgorithm), else the shortest of the components' steps."""
+        if self.options.step_size is not None:
+            return _ns(self.options.step_size)
         if self.base_step is not None:
             return None
         return int(round(min(h for h, _ in self.steps.values()) * 1e9))
@@ -109,14 +121,15 @@ def _step_of(flat: ssp_flat.Flat, c: ssp_flat.Comp, opts: ssp_options.Options, r
         if value is None or not float(value) > 0:
             raise UserError(f"sample_period_parameter = {name!r}: {c.name}.{name} = {value!r} is not a period > 0")
         return float(value), f"controller parameter {name}"
-    base = flat.base_step
+    base, named = ((opts.step_size, opts.step_size_source) if opts.step_size is not None else
+                   (flat.base_step, "osp:FixedStepAlgorithm baseStepSize"))
     if c.hint is not None:
         if base is None:
             return c.hint, "osp:StepSizeHint"
         n = max(1, int(_ns(c.hint) // _ns(base)))       # libcosim's decimation factor: whole base steps
         return n * base, "osp:StepSizeHint (whole base steps)"
     if base is not None:
-        return base, "osp:FixedStepAlgorithm baseStepSize"
+        return base, named
     if flat.oms_step is not None:
         return flat.oms_step, "oms:FixedStepMaster stepSize"
     de = c.md.defaultExperiment
@@ -130,8 +143,17 @@ def _ns(seconds: float) -> int:
     return int(round(seconds * 1e9))
 
 
+def interface(c: ssp_flat.Comp) -> str:
+    """How the master runs component ``c``: "cs" (its Co-Simulation interface: asked for, or "any" and it has
+    one) or "me" (its Model Exchange interface, integrated by the master: asked for, or the only one)."""
+    md = c.md
+    if c.implementation == "ModelExchange" or (c.implementation == "any" and md.coSimulation is None):
+        return "me"
+    return "cs"
+
+
 def refusal(flat: ssp_flat.Flat) -> Optional[str]:
-    """What the master cannot run yet of this package, in one line (None: it runs all of it)."""
+    """What the master cannot run of this package, in one line with the remedy (None: it runs all of it)."""
     from fmpy import platform, platform_tuple, sharedLibraryExtension
     for c in flat.components.values():
         md = c.md
@@ -139,35 +161,51 @@ def refusal(flat: ssp_flat.Flat) -> Optional[str]:
         if c.implementation not in ("any", "CoSimulation", "ModelExchange"):
             return (f"{where} asks for implementation {c.implementation!r}: an SSP 2.0 / FMI 3.0 feature not "
                     f"supported (supported: CoSimulation, ModelExchange, any)")
-        cs = md.coSimulation is not None and c.implementation != "ModelExchange"
-        if not cs:
-            why = "asks for Model Exchange" if c.implementation == "ModelExchange" else "has Model Exchange only"
-            return (f"{where} {why}: the master integrates Model Exchange FMUs of this project only so far "
-                    f"(give the package a Co-Simulation FMU)")
+        kind = interface(c)
+        have = md.modelExchange if kind == "me" else md.coSimulation
+        if have is None:
+            asked = "Model Exchange" if kind == "me" else "Co-Simulation"
+            other = "CoSimulation" if kind == "me" else "ModelExchange"
+            return (f"{where} asks for {asked}, which its FMU does not have (give implementation=\"{other}\" "
+                    f"or \"any\" in the .ssd)")
+        if kind == "me" and md.fmiVersion not in ME_FMI:
+            return (f"{where} is an FMI {md.fmiVersion} Model Exchange FMU: the master integrates FMI "
+                    f"{' and '.join(ME_FMI)} Model Exchange FMUs (export it from its tool as an FMI 2.0 FMU, "
+                    f"or as a Co-Simulation FMU)")
         if md.fmiVersion not in RUN_FMI:
-            return (f"{where} is an FMI {md.fmiVersion} FMU: the master runs FMI {' and '.join(RUN_FMI)} so far "
-                    f"(export the model as an FMI 2.0 Co-Simulation FMU from its tool)")
+            return (f"{where} is an FMI {md.fmiVersion} FMU: the master runs FMI {', '.join(RUN_FMI)} FMUs "
+                    f"(export it from its tool as an FMI 2.0 FMU)")
         folder = platform_tuple if md.fmiVersion.startswith("3.") else platform
-        binary = f"binaries/{folder}/{md.coSimulation.modelIdentifier}{sharedLibraryExtension}"
+        binary = f"binaries/{folder}/{have.modelIdentifier}{sharedLibraryExtension}"
         import io
         import zipfile
         with zipfile.ZipFile(io.BytesIO(flat.source.read(c.member))) as zf:
             names = zf.namelist()
         if binary not in names:
-            have = sorted({n.split("/")[1] for n in names if n.startswith("binaries/") and n.count("/") >= 2})
-            return (f"{where} has no binary for this platform ({binary}; it has {', '.join(have) or 'none'}): "
+            found = sorted({n.split("/")[1] for n in names if n.startswith("binaries/") and n.count("/") >= 2})
+            return (f"{where} has no binary for this platform ({binary}; it has {', '.join(found) or 'none'}): "
                     f"only its tool can build one, ask for the FMU with a {folder} binary")
     return None
 
 
-def _link_refusal(flat: ssp_flat.Flat, hop: ssp_flat.Hop, t: str) -> Optional[str]:
-    name = f"{hop.dst[0]}.{hop.dst[1]}"
-    src = hop.src or ("", "")
-    if t not in RUN_TYPES:
-        return (f"{flat.source.name}: the {t} connection into {name} (from {src[0]}.{src[1]}): the master "
-                f"exchanges Real values only so far")
-    if hop.table:
-        return f"{flat.source.name}: the mapping transformation into {name}: the master does not apply one yet"
+def _link_refusal(flat: ssp_flat.Flat, hop: ssp_flat.Hop, src: Any, dst: Any) -> Optional[str]:
+    """Why the master cannot carry ``hop``'s value from the output ``src`` into the input ``dst`` (foreign.Vars),
+    in one line."""
+    if not hop.table:
+        return None
+    where = (f"{flat.source.name}: the mapping transformation into {hop.dst[0]}.{hop.dst[1]} (from "
+             f"{(hop.src or ('', ''))[0]}.{src.name})")
+    if "Real" in (src.type, dst.type):
+        return f"{where}: a mapping table maps Integer, Enumeration or Boolean values, not Real ones"
+    want = bool if dst.type == "Boolean" else int
+    for pair in hop.table:
+        for x, end in zip(pair, (src, dst)):
+            if type(x) is not want:
+                role = "source" if end is src else "target"
+                what = (f"is no item of its enumeration ({', '.join(n for n, _ in end.items)})"
+                        if isinstance(x, str) and end.items else
+                        f"is not {'a Boolean' if want is bool else 'an integer'} value")
+                return f"{where}: the {role} value {x!r} {what} (the connection joins {src.type} to {dst.type})"
     return None
 
 
@@ -212,25 +250,32 @@ def _system(flat: ssp_flat.Flat, opts: ssp_options.Options, files: Dict[str, Pat
     role_of = {v: k for k, v in opts.roles.items()}
     comps: List[Component] = []
     steps: Dict[str, Tuple[float, str]] = {}
+    tolerated: List[str] = []
     for c in flat.components.values():
+        kind = interface(c)
         try:
-            info = foreign.describe(files[c.member], c.name)
+            info = foreign.describe(files[c.member], c.name, kind)
         except UserError as exc:            # named by its member, never by the cache's path
             text = str(exc).replace(f"{c.name} FMU {files[c.member]} ", "")
             raise UserError(f"{flat.source.name}: component {c.name} ({c.member}) "
                             f"{text.replace(str(files[c.member]), c.member)}") from None
+        if info.tolerated:
+            tolerated.append(f"component {c.name} ({c.member}): its model description is read through what it "
+                             f"gets wrong: {' '.join(info.tolerated)}")
         values = dict(c.values)
         for var, value in opts.values.get(c.name, {}).items():
             values[var] = ssp_options.coerce(info, c.name, var, value)
         h, where = _step_of(flat, c, opts, role_of.get(c.name), values, info)
         if h is None:
             hint = ("sample_period = T in system.toml" if role_of.get(c.name) == "controller"
-                    else f"steps.{_quote(c.name)} = T in system.toml (or --set steps.{c.name}=T)")
+                    else f"steps.{_quote(c.name)} = T in system.toml (or --set steps.{c.name}=T), or a base step "
+                         f"for every component: step_size = T (--set experiment.step_size=T)")
             raise UserError(f"{flat.source.name}: no step size for component {c.name}: the package has no "
                             f"osp:StepSizeHint or FixedStepAlgorithm baseStepSize and its FMU {c.member} no "
                             f"DefaultExperiment stepSize: give {hint}")
         steps[c.name] = (h, where)
-        comps.append(Component(c.name, info, values, files[c.member], role_of.get(c.name), ours=False))
+        comps.append(Component(c.name, info, values, files[c.member], role_of.get(c.name), interface=kind,
+                               ours=False))
     links, notes = _links(flat, opts, comps)
     P, N = common_period(max(h for h, _ in steps.values()), {n: h for n, (h, _) in steps.items()})
     comps = [_with_steps(c, N[c.name]) for c in comps]
@@ -265,11 +310,13 @@ def _system(flat: ssp_flat.Flat, opts: ssp_options.Options, files: Dict[str, Pat
         shown = ", ".join(f"{a}.{b}" for a, b in flat.open_inputs[:6])
         more = f" and {len(flat.open_inputs) - 6} more" if len(flat.open_inputs) > 6 else ""
         notes.append(f"inputs nothing drives keep their start values: {shown}{more}")
-    run = PackageRun(path, opts, steps, flat.version, flat.name, flat.source.kind, members, flat.base_step)
+    run = PackageRun(path, opts, steps, flat.version, flat.name, flat.source.kind, members, flat.base_step,
+                     tuple(flat.enumerations))
     name = re.sub(r"[^A-Za-z0-9_.-]", "-", flat.name or flat.system or path.stem).strip(".-") or "ssp"
     del name_of
     return System(name, tuple(comps), links, P, float(round(n) * P), algorithm, order, init, columns, outcome,
-                  source or "the components' steps", "loop", list(flat.warnings) + list(opts.warnings), notes, run)
+                  source or "the components' steps", "loop", list(flat.warnings) + list(opts.warnings) + tolerated,
+                  notes, run)
 
 
 def _quote(name: str) -> str:
@@ -296,20 +343,21 @@ def _links(flat: ssp_flat.Flat, opts: ssp_options.Options,
         if hop.src is None:
             target.values.setdefault(hop.dst[1], hop.value)
             continue
-        t = target.info.variables[hop.dst[1]].type
-        why = _link_refusal(flat, hop, t)
+        why = _link_refusal(flat, hop, by[hop.src[0]].info.variables[hop.src[1]], target.info.variables[hop.dst[1]])
         if why is not None:
             raise UserError(why)
-        links[hop.dst] = Link(hop.src[0], hop.src[1], hop.dst[0], hop.dst[1], hop.factor, hop.offset)
+        links[hop.dst] = Link(hop.src[0], hop.src[1], hop.dst[0], hop.dst[1], hop.factor, hop.offset, hop.table)
     for (dst, var), (src, svar, f, o) in opts.connections.items():
         for comp, v, causality in ((dst, var, "input"), (src, svar, "output")):
             if comp not in by or by[comp].info.variables.get(v) is None or \
                     by[comp].info.variables[v].causality != causality:
                 raise UserError(f"connections.{dst}.{var}: {comp}.{v} is not an {causality} of a component "
                                 f"(components: {', '.join(by)})")
-        if by[src].info.variables[svar].type != "Real" or by[dst].info.variables[var].type != "Real":
-            raise UserError(f"connections.{dst}.{var}: the master exchanges Real values only so far")
-        links[(dst, var)] = Link(src, svar, dst, var, f, o)
+        link = Link(src, svar, dst, var, f, o)
+        why = link_problem(by, link)
+        if why is not None:
+            raise UserError(f"connections.{dst}.{var}: {why}")
+        links[(dst, var)] = link
     return tuple(links.values()), notes
 
 

@@ -12,7 +12,9 @@ the summary, the SSP and closed-loop FMU exports, libcosim.
   A component with ``delay`` d (0 < d < 1) shows the result of each step from the fraction d of it on
   (our controller's fractional computation delay): t_k + d h is then a communication point too.
 * a **link** sets an input from an output: ``dst.dst_var = factor * src.src_var + offset`` (a unit
-  conversion, an SSP LinearTransformation); without a transform the value is copied as it is.
+  conversion, an SSP LinearTransformation), or, for Integer, Enumeration and Boolean values, through a
+  ``table`` of (source value, target value) pairs (an SSP mapping transformation; a value the table does
+  not list passes as it is); without either the value is copied as it is.
 * the **timing**: the period [s] (the controller's sample period Ts) and the stop time [s], a whole
   number of periods; component i steps period / steps_i.  Every time is computed from indices.
 * the **algorithm**: Gauss-Seidel (components exchange in ``order`` at each point: each takes the
@@ -35,7 +37,9 @@ RULES = ("sliding", "tracking", "none")
 
 @dataclass(frozen=True)
 class Link:
-    """``dst.dst_var = factor * src.src_var + offset``: an input of one component set from an output of another."""
+    """``dst.dst_var = factor * src.src_var + offset``: an input of one component set from an output of another;
+    ``table``: (source value, target value) pairs an Integer, Enumeration or Boolean value is mapped through
+    (a value not listed passes as it is)."""
 
     src: str
     src_var: str
@@ -43,11 +47,20 @@ class Link:
     dst_var: str
     factor: float = 1.0
     offset: float = 0.0
+    table: Tuple[Tuple[Any, Any], ...] = ()
 
     @property
     def identity(self) -> bool:
-        """No transform: the value is copied as it is."""
-        return self.factor == 1.0 and self.offset == 0.0
+        """No transform and no table: the value is copied as it is."""
+        return self.factor == 1.0 and self.offset == 0.0 and not self.table
+
+    def mapped(self, value: Any) -> Any:
+        """``value`` through the link's table (as it is when the table does not list it; a Boolean table's
+        keys are true and false, which equal 1 and 0)."""
+        for a, b in self.table:
+            if a == value:
+                return b
+        return value
 
 
 @dataclass
@@ -243,9 +256,17 @@ def link_problem(components: Dict[str, Component], link: Link) -> Optional[str]:
     if not (a.type == b.type or (a.type in numbers and b.type in numbers)):
         return (f"{_a(a.type)} {a.type} output cannot drive {_a(b.type)} {b.type} input (a link joins Real to "
                 f"Real, Integer or Enumeration to Integer or Enumeration, Boolean to Boolean)")
-    if a.type != "Real" and not link.identity:
+    if a.type != "Real" and (link.factor, link.offset) != (1.0, 0.0):
         return (f"a transform (factor {link.factor!r}, offset {link.offset!r}) needs Real ends; these are "
                 f"{a.type} and {b.type}")
+    if link.table:
+        if a.type == "Real":
+            return "a mapping table needs Integer, Enumeration or Boolean ends; these are Real"
+        want = bool if a.type == "Boolean" else int
+        odd = [x for pair in link.table for x in pair if type(x) is not want]
+        if odd:
+            return (f"the mapping table's value {odd[0]!r} is not {'a Boolean' if want is bool else 'an integer'} "
+                    f"(the ends are {a.type} and {b.type})")
     return None
 
 

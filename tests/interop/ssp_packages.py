@@ -150,7 +150,8 @@ def paper_fmu(path: Path, model: str, variables: Sequence[Tuple], fmi_version: s
               me: bool = False, binary: Optional[str] = "linux64", step: Optional[float] = 0.01,
               enumerations: Optional[Dict[str, Sequence[Tuple[str, int]]]] = None) -> Path:
     """An FMU that can be read, not run: ``variables`` (name, causality, type, start or None[, declaredType]);
-    an empty binary in ``binaries/<binary>/``."""
+    an empty binary in ``binaries/<binary>/``.  FMI 1.0: Co-Simulation (an Implementation element) unless
+    ``cs`` is False (Model Exchange)."""
     types = ""
     if enumerations:
         items = "".join(f'<SimpleType name="{n}"><Enumeration>' + "".join(
@@ -180,8 +181,9 @@ def paper_fmu(path: Path, model: str, variables: Sequence[Tuple], fmi_version: s
         md = (f'<?xml version="1.0"?>\n<fmiModelDescription fmiVersion="1.0" modelName="{model}" '
               f'modelIdentifier="{model}" guid="{{{model}}}" numberOfContinuousStates="0" '
               f'numberOfEventIndicators="0">{types}{de}<ModelVariables>{"".join(vs)}</ModelVariables>'
-              f'<Implementation><CoSimulation_StandAlone><Capabilities canHandleVariableCommunicationStepSize='
-              f'"true"/></CoSimulation_StandAlone></Implementation></fmiModelDescription>')
+              + ('<Implementation><CoSimulation_StandAlone><Capabilities canHandleVariableCommunicationStepSize='
+                 '"true"/></CoSimulation_StandAlone></Implementation>' if cs else "")    # none: Model Exchange
+              + '</fmiModelDescription>')
         ident = model
     else:
         ifaces = (f'<CoSimulation modelIdentifier="{model}" canHandleVariableCommunicationStepSize="true"/>'

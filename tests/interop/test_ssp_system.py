@@ -13,8 +13,11 @@ What is asserted, each against a second computation:
 * libcosim runs the package to the same samples (1e-9 relative to their range);
 * step sizes: osp:StepSizeHint in whole base steps (libcosim's reading), oms:FixedStepMaster, the FMU's
   DefaultExperiment; the summary says which;
-* what the master cannot run yet (FMI 1.0, Model Exchange, Integer/Boolean/Enumeration links, mapping
-  transformations) and what is wrong: one line, exit 2, nothing written, the package member named.
+* Integer, Boolean and Enumeration connections become links of their kind, a mapping transformation the
+  link's table (tests/interop/test_ssp_kinds.py runs such packages, FMI 1.0 and Model Exchange ones);
+* what the master cannot run (an FMI 1.0 Model Exchange FMU, an interface the FMU has not, no binary for
+  this platform, a mapping table it cannot apply) and what is wrong: one line, exit 2, nothing written, the
+  package member named.
 """
 from __future__ import annotations
 
@@ -320,8 +323,11 @@ def test_steps_from_the_annotations_and_the_fmus_default_experiment(tmp_path):
         ssp_system.load(bare)
     assert str(err.value) == (f"{bare}: no step size for component c: the package has no osp:StepSizeHint or "
                               f"FixedStepAlgorithm baseStepSize and its FMU c.fmu no DefaultExperiment stepSize: "
-                              f"give steps.c = T in system.toml (or --set steps.c=T)")
+                              f"give steps.c = T in system.toml (or --set steps.c=T), or a base step for every "
+                              f"component: step_size = T (--set experiment.step_size=T)")
     assert ssp_system.load(bare, ["steps.c=0.02"]).source.steps["c"] == (0.02, "--set")
+    given = ssp_system.load(bare, ["experiment.step_size=0.025"]).source      # the base step, as libcosim's
+    assert given.steps["c"] == (0.025, "--set experiment.step_size") and given.libcosim_step() == 25_000_000
 
 
 def _typed_package(tmp_path: Path, kind: str, tr: str = "") -> Path:
@@ -336,31 +342,51 @@ def _typed_package(tmp_path: Path, kind: str, tr: str = "") -> Path:
 
 
 @pytest.mark.parametrize("kind", ["Integer", "Boolean", "Enumeration"])
-def test_other_typed_connections_are_read_and_refused_by_the_master_in_one_line(kind, tmp_path, capsys, cache):
+def test_other_typed_connections_become_links_of_their_kind(kind, tmp_path):
     path = _typed_package(tmp_path, kind)
     with ssp_source.Source(path) as src:
         hop = ssp_flat.read(src).hops[0]
     assert (hop.src, hop.dst) == (("a", "m"), ("b", "m_in"))
-    assert main(["run", str(path), "--out", str(tmp_path / "out"), "--quiet"]) == 2
-    err = capsys.readouterr().err.strip()
-    assert err == (f"scara-cosim run: error: {path}: the {'Integer' if kind == 'Enumeration' else kind} "
-                   f"connection into b.m_in (from a.m): the master exchanges Real values only so far")
-    assert not (tmp_path / "out").exists() and not any(ssp_source.cache_root().glob("*"))
+    link = ssp_system.load(path).links[0]
+    assert (link.src, link.src_var, link.dst, link.dst_var, link.identity) == ("a", "m", "b", "m_in", True)
 
 
-def test_a_mapping_transformation_is_read_as_its_table(tmp_path):
-    tr = ('<ssc:EnumerationMappingTransformation><ssc:MapEntry source="on" target="off"/>'
-          '<ssc:MapEntry source="off" target="on"/></ssc:EnumerationMappingTransformation>')
+ENUM_MAP = ('<ssc:EnumerationMappingTransformation><ssc:MapEntry source="on" target="off"/>'
+            '<ssc:MapEntry source="off" target="{target}"/></ssc:EnumerationMappingTransformation>')
+
+
+def _mapped_package(tmp_path: Path, tr: str, kind: str = "Enumeration") -> Path:
     enum = {"Mode": [("off", 0), ("on", 1)]}
-    a = P.paper_fmu(tmp_path / "a.fmu", "A", [("m", "output", "Enumeration", 1, "Mode")], enumerations=enum)
-    b = P.paper_fmu(tmp_path / "b.fmu", "B", [("m_in", "input", "Enumeration", 0, "Mode")], enumerations=enum)
+    declared = ("Mode",) if kind == "Enumeration" else ()
+    a = P.paper_fmu(tmp_path / "a.fmu", "A", [("m", "output", kind, 1, *declared)], enumerations=enum)
+    b = P.paper_fmu(tmp_path / "b.fmu", "B", [("m_in", "input", kind, 0, *declared)], enumerations=enum)
     s = {"name": "s", "elements": [{"component": "a", "source": "a.fmu"}, {"component": "b", "source": "b.fmu"}],
          "connections": [("a", "m", "b", "m_in", tr)]}
-    path = P.write(tmp_path / "map.ssp", P.ssd(s, stop=0.1, base_step=0.01), {"a.fmu": a, "b.fmu": b})
+    return P.write(tmp_path / "map.ssp", P.ssd(s, stop=0.1, base_step=0.01), {"a.fmu": a, "b.fmu": b})
+
+
+def test_a_mapping_transformation_is_the_links_table(tmp_path):
+    path = _mapped_package(tmp_path, ENUM_MAP.format(target="on"))
     with ssp_source.Source(path) as src:
         assert ssp_flat.read(src).hops[0].table == ((1, 0), (0, 1))
-    with pytest.raises(UserError, match=r"Enumeration connection into b.m_in .*Real values only so far$"):
-        ssp_system.load(path)
+    link = ssp_system.load(path).links[0]
+    assert link.table == ((1, 0), (0, 1)) and not link.identity
+    assert [link.mapped(x) for x in (0, 1, 2)] == [1, 0, 2]          # a value the table does not list: as it is
+
+
+@pytest.mark.parametrize("tr, kind, message", [
+    (ENUM_MAP.format(target="boost"), "Enumeration",
+     "the mapping transformation into b.m_in (from a.m): the target value 'boost' is no item of its enumeration "
+     "(off, on) (the connection joins Enumeration to Enumeration)"),
+    ('<ssc:IntegerMappingTransformation><ssc:MapEntry source="1" target="2"/></ssc:IntegerMappingTransformation>',
+     "Real", "the mapping transformation into b.m_in (from a.m): a mapping table maps Integer, Enumeration or "
+             "Boolean values, not Real ones"),
+])
+def test_a_mapping_table_the_master_cannot_apply_is_one_line(tr, kind, message, tmp_path, capsys, cache):
+    path = _mapped_package(tmp_path, tr, kind)
+    assert main(["run", str(path), "--out", str(tmp_path / "out"), "--quiet"]) == 2
+    assert capsys.readouterr().err.strip() == f"scara-cosim run: error: {path}: {message}"
+    assert not (tmp_path / "out").exists() and not any(ssp_source.cache_root().glob("*"))
 
 
 def _one(tmp_path: Path, fmu: Path, name: str = "p.ssp", **comp) -> Path:
@@ -369,18 +395,19 @@ def _one(tmp_path: Path, fmu: Path, name: str = "p.ssp", **comp) -> Path:
 
 
 @pytest.mark.parametrize("case, message", [
-    ("fmi1", r"component c \(resources/c.fmu\) is an FMI 1.0 FMU: the master runs FMI 2.0 and 3.0 so far \(export "
-             r"the model as an FMI 2.0 Co-Simulation FMU from its tool\)$"),
-    ("me", r"component c \(resources/c.fmu\) has Model Exchange only: the master integrates Model Exchange FMUs "
-           r"of this project only so far \(give the package a Co-Simulation FMU\)$"),
+    ("fmi1-me", r"component c \(resources/c.fmu\) is an FMI 1.0 Model Exchange FMU: the master integrates FMI 2.0 "
+                r"and 3.0 Model Exchange FMUs \(export it from its tool as an FMI 2.0 FMU, or as a Co-Simulation "
+                r"FMU\)$"),
+    ("cs-asked", r"component c \(resources/c.fmu\) asks for Co-Simulation, which its FMU does not have \(give "
+                 r'implementation="ModelExchange" or "any" in the .ssd\)$'),
     ("windows", r"component c \(resources/c.fmu\) has no binary for this platform \(binaries/linux64/C.so; it has "
                 r"win64\): only its tool can build one, ask for the FMU with a linux64 binary$"),
 ])
 def test_what_the_master_cannot_run_is_one_line_naming_the_member(case, message, tmp_path, capsys, cache):
     fmu = P.paper_fmu(tmp_path / "c.fmu", "C", [("y", "output", "Real", 0.0)],
-                      fmi_version="1.0" if case == "fmi1" else "2.0", cs=case != "me", me=case == "me",
+                      fmi_version="1.0" if case == "fmi1-me" else "2.0", cs=case == "windows", me=case != "windows",
                       binary="win64" if case == "windows" else "linux64")
-    path = _one(tmp_path, fmu)
+    path = _one(tmp_path, fmu, implementation="CoSimulation" if case == "cs-asked" else None)
     assert main(["run", str(path), "--out", str(tmp_path / "out"), "--quiet"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and str(cache) not in err[0]

@@ -9,13 +9,15 @@ imports scara_cosim; each is written from its FMI standard and its model's textb
 - ``c_sink``: "Sink", FMI 3.0 Co-Simulation: Int32, Int64, UInt8, Boolean, Enumeration, Float32 inputs and
   outputs (sink_fmi3.c).
 - ``c_ball_me``: "Ball", a bouncing ball pushed by an input, FMI 2.0 or 3.0 Model Exchange, with a state event
-  (the floor), a time event (a kick) and an Integer output (the bounces) (ball_fmi2me.c, ball_fmi3me.c).
+  (the floor), a time event (a kick) and an Integer output (the bounces) (ball_fmi2me.c, ball_fmi3me.c);
+  ``ball_exact`` its exact solution under a sampled P law.
 
 Every builder builds into ``folder`` and returns the .fmu path (cached per process, as foreign_fmus does) and
 skips the test when gcc is missing.  Each model description is checked against its FMI schema (fmpy).
 """
 from __future__ import annotations
 
+import math
 import sys
 import tempfile
 import uuid
@@ -26,6 +28,7 @@ from typing import Dict, List, Mapping, Optional, Sequence, Tuple
 
 import fmpy
 import foreign_fmus as F
+import numpy as np
 import pytest
 from fmpy import read_model_description
 
@@ -311,3 +314,38 @@ def c_ball_me(folder: Path, fmi_version: int = 2) -> Path:
                          lambda dest: _build(dest, "Ball", "ball_fmi3me.c", 3, _ball3_description(token), token))
     return F._cached(("kinds", "ball"), folder, "Ball.fmu",
                      lambda dest: _build(dest, "Ball", "ball_fmi2me.c", 2, _ball_description(token), token))
+
+
+# --- the exact solution of the ball under a sampled P law (no FMU) ---------------------------------------------
+
+KICK_TIME, KICK = 0.31, 2.0           # [s], [m/s]: a kick between the samples at 0.30 s and 0.32 s
+
+
+def ball_exact(n: int, T: float, g: float = 9.81, e: float = 0.8, h0: float = 1.0, kp: float = 3.0,
+                r: float = 1.0) -> np.ndarray:
+    """(t, h, v, bounces, a) at t_k = k T of the ball under the sampled P law a_k = kp (r - h_k) (the position
+    PI with ki = 0, its limits far away), exactly: over each interval the acceleration c = a_k - g is constant,
+    so h is a parabola; a bounce is its first root going down (v := -e v), the kick adds KICK at KICK_TIME."""
+    h, v, bounces, kicked = h0, 0.0, 0, False
+    out = []
+    for k in range(n + 1):
+        a = min(max(kp * (r - h), -100.0), 100.0)
+        out.append((k * T, h, v, bounces, a))
+        t, end, c = k * T, (k + 1) * T, a - g
+        while t < end:
+            limit = KICK_TIME if not kicked and t <= KICK_TIME < end else end
+            disc = v * v - 2.0 * c * h
+            hit = None
+            if disc >= 0.0:
+                for s in sorted(((-v + math.sqrt(disc)) / c, (-v - math.sqrt(disc)) / c)):
+                    if s > 1e-12 and v + c * s < 0.0:
+                        hit = s
+                        break
+            if hit is not None and t + hit <= limit:
+                h, v, t, bounces = 0.0, -e * (v + c * hit), t + hit, bounces + 1
+                continue
+            dt = limit - t
+            h, v, t = h + v * dt + 0.5 * c * dt * dt, v + c * dt, limit
+            if limit == KICK_TIME and not kicked:
+                v, kicked = v + KICK, True
+    return np.array(out)

@@ -322,37 +322,7 @@ def test_a_loop_records_no_derivative_counter_of_our_plant(tmp_path):
 
 # -- a Model Exchange FMU of another tool ---------------------------------------------------------------------
 
-KICK_TIME, KICK = 0.31, 2.0           # [s], [m/s]: between the samples at 0.30 s and 0.32 s
-
-
-def _ball_exact(n: int, T: float, g: float = 9.81, e: float = 0.8, h0: float = 1.0, kp: float = 3.0,
-                r: float = 1.0) -> np.ndarray:
-    """(t, h, v, bounces, a) at t_k = k T of the ball under the sampled P law a_k = kp (r - h_k) (the position
-    PI with ki = 0, its limits far away), exactly: over each interval the acceleration c = a_k - g is constant,
-    so h is a parabola; a bounce is its first root going down (v := -e v), the kick adds KICK at KICK_TIME."""
-    h, v, bounces, kicked = h0, 0.0, 0, False
-    out = []
-    for k in range(n + 1):
-        a = min(max(kp * (r - h), -100.0), 100.0)
-        out.append((k * T, h, v, bounces, a))
-        t, end, c = k * T, (k + 1) * T, a - g
-        while t < end:
-            limit = KICK_TIME if not kicked and t <= KICK_TIME < end else end
-            disc = v * v - 2.0 * c * h
-            hit = None
-            if disc >= 0.0:
-                for s in sorted(((-v + math.sqrt(disc)) / c, (-v - math.sqrt(disc)) / c)):
-                    if s > 1e-12 and v + c * s < 0.0:
-                        hit = s
-                        break
-            if hit is not None and t + hit <= limit:
-                h, v, t, bounces = 0.0, -e * (v + c * hit), t + hit, bounces + 1
-                continue
-            dt = limit - t
-            h, v, t = h + v * dt + 0.5 * c * dt * dt, v + c * dt, limit
-            if limit == KICK_TIME and not kicked:
-                v, kicked = v + KICK, True
-    return np.array(out)
+KICK_TIME, KICK = K.KICK_TIME, K.KICK
 
 
 @pytest.mark.parametrize("version", [2, 3])
@@ -372,7 +342,7 @@ def test_a_model_exchange_fmu_of_another_tool_equals_its_exact_solution(fmus, ve
         inst = session.master.inst["ball"]
         assert (inst.rtol, inst.atol) == (K.BALL_TOLERANCE, K.BALL_TOLERANCE * 1e-3)   # its DefaultExperiment's
     assert summary["complete"], summary["message"]
-    exact = _ball_exact(system.n_periods, 0.02)
+    exact = K.ball_exact(system.n_periods, 0.02)
     assert np.array_equal(d["time"], exact[:, 0])
     assert np.array_equal(d["bounces"], exact[:, 3]) and d["bounces"][-1] >= 3
     assert np.max(np.abs(d["h"] - exact[:, 1])) < 1e-9

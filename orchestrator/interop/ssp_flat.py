@@ -26,7 +26,7 @@ values that parameter bindings give (``read``).
   baseStepSize``; OMSimulator's ``oms:FixedStepMaster stepSize``.
 
 Every refusal is one ``UserError`` line naming the package and its member.  What this reads but the
-master cannot run yet is refused by ``ssp_system``.
+master cannot run is refused by ``ssp_system``.
 """
 from __future__ import annotations
 

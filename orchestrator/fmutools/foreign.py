@@ -142,7 +142,7 @@ def model_description(path: Path) -> Tuple[Any, Tuple[str, ...]]:
     except ValidationError:
         md = read_model_description(str(path), validate=False)
         problems = validate_model_description(md)
-        local = {}
+        local: Dict[str, bool] = {}
         for v in md.modelVariables:
             local[v.name] = local.get(v.name, True) and (v.causality or "local") in ("local", "internal")
         kept = []

@@ -263,9 +263,9 @@ def link_problem(components: Dict[str, Component], link: Link) -> Optional[str]:
         if a.type == "Real":
             return "a mapping table needs Integer, Enumeration or Boolean ends; these are Real"
         want = bool if a.type == "Boolean" else int
-        odd = [x for pair in link.table for x in pair if type(x) is not want]
-        if odd:
-            return (f"the mapping table's value {odd[0]!r} is not {'a Boolean' if want is bool else 'an integer'} "
+        wrong = [x for pair in link.table for x in pair if type(x) is not want]
+        if wrong:
+            return (f"the mapping table's value {wrong[0]!r} is not {'a Boolean' if want is bool else 'an integer'} "
                     f"(the ends are {a.type} and {b.type})")
     return None
 

@@ -241,6 +241,10 @@ def test_integer_boolean_and_enumeration_values_cross_fmi_versions_and_are_recor
      "Enumeration, Boolean to Boolean)"),
     (Link("stepper", "count", "sink", "phase_in", factor=2.0),
      "a transform (factor 2.0, offset 0.0) needs Real ends; these are Integer and Enumeration"),
+    (Link("stepper", "level", "sink", "scale", table=((1, 2),)),
+     "a mapping table needs Integer, Enumeration or Boolean ends; these are Real"),
+    (Link("stepper", "odd", "sink", "odd_in", table=((1, 0),)),
+     "the mapping table's value 1 is not a Boolean (the ends are Boolean and Boolean)"),
 ])
 def test_a_link_across_kinds_that_cannot_convert_is_refused_in_one_line(fmus, link, why):
     ok = _typed_system(fmus)

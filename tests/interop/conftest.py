@@ -1,8 +1,8 @@
-"""Fixtures of the interop suite: the FMUs built once per module, libcosim and gcc when present.
+"""Fixtures of the interop suite: the FMUs built once per test process, libcosim and gcc when present.
 
 ``fmu_dir`` builds ScaraPlant.fmu and DsmcController.fmu with
-``fmutools.build.build_all`` into a temporary folder once per test module
-(never into the project's fmus/).  ``need_libcosim`` skips a test when
+``fmutools.build.build_all`` into a temporary folder once per test process
+(never into the project's fmus/; no test writes into it).  ``need_libcosim`` skips a test when
 libcosimpy cannot be used on this machine (it is an optional dependency,
 ``pip install .[interop]``); ``c_host`` compiles tests/interop/c_host.c and
 skips only when gcc is missing; ``fmusim`` (once per test session) finds or
@@ -26,16 +26,16 @@ import fmusim_host  # noqa: E402  (from HERE, put on sys.path just above)
 import interop_helpers  # noqa: E402
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture(scope="session")
 def built(tmp_path_factory):
-    """Both FMUs built once for the module: model -> build.Built."""
+    """Both FMUs built once for the test process: model -> build.Built."""
     out = tmp_path_factory.mktemp("interop_fmus")
     return {b.model: b for b in build.build_all(out)}
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture(scope="session")
 def fmu_dir(built) -> Path:
-    """The folder holding the module's ScaraPlant.fmu and DsmcController.fmu."""
+    """The folder holding the process's ScaraPlant.fmu and DsmcController.fmu."""
     return built["ScaraPlant"].path.parent
 
 

@@ -1,13 +1,10 @@
 """One co-simulation end to end: system -> master -> result folder (used by run, reproduce, sweep, the studies)."""
 from __future__ import annotations
 
-import functools
 import os
-import platform
 import time
-from importlib import metadata
 from pathlib import Path
-from typing import Any, Callable, Dict, List, Optional, Protocol, Tuple
+from typing import Any, Callable, Dict, List, Optional, Protocol
 
 from scara_cosim import atomic
 from scara_cosim.cosim import plan as plan_mod, results, summary as summary_mod
@@ -16,23 +13,6 @@ from scara_cosim.cosim.interrupts import deferred_interrupts
 from scara_cosim.cosim.master import RunInfo
 from scara_cosim.errors import UserError
 from scara_cosim.system.model import System
-
-
-def versions() -> Dict[str, str]:
-    """Versions of Python and of the packages a result depends on."""
-    return dict(_versions())
-
-
-@functools.lru_cache(maxsize=1)
-def _versions() -> Tuple[Tuple[str, str], ...]:
-    """Read once per process: importlib.metadata parses every package's METADATA file (about 1 ms)."""
-    out = {"python": platform.python_version()}
-    for pkg in ("scara-cosim", "fmpy", "pythonfmu", "numpy"):
-        try:
-            out[pkg] = metadata.version(pkg)
-        except metadata.PackageNotFoundError:
-            out[pkg] = "unknown"
-    return tuple(out.items())
 
 
 def prepare_folder(folder: Path) -> Path:

@@ -282,33 +282,9 @@ class MeComponent:
         return get, set_
 
     def _step(self, _c: Any, t0: float, h: float, _flag: int) -> int:
-        if not self.ours:
-            return self._step_any(t0, h)
-        from scipy.integrate import solve_ivp
+        """fmi2DoStep: integrate from t0 over h [s]; a solver's failure is the component's error (3)."""
         try:
-            if self.changed and self.events is not None:
-                self.x = self._settle()          # the inputs changed: the event iteration first
-            self.changed = False
-            t1 = t0 + h
-            x, ta = self.x, t0
-            for _ in range(MAX_EVENTS):
-                sol = solve_ivp(self._rhs, (ta, t1), x, method=METHOD, rtol=self.rtol, atol=self.atol,
-                                events=self.events)
-                if sol.status < 0:
-                    raise SolverError(f"{METHOD} from t = {ta!r} s to {t1!r} s: {sol.message}")
-                x, ta = [float(v) for v in sol.y[:, -1]], float(sol.t[-1])
-                if sol.status == 0:
-                    break
-                self._rhs(ta, x)                          # an event at ta
-                x = self._settle()
-                if ta >= t1:
-                    break
-            else:
-                raise SolverError(f"more than {MAX_EVENTS} events between t = {t0!r} s and {t1!r} s")
-            self._rhs(t1, x)                              # the state at t1 (and the time) set last
-            self.m.completedIntegratorStep()
-            self.x = x
-            return 0
+            return self._step_ours(t0, h) if self.ours else self._step_any(t0, h)
         except SolverError as exc:
             self.failure = str(exc)
             self.messages.append(f"[{self.name} ERROR] {exc}")
@@ -319,37 +295,54 @@ class MeComponent:
                 return status
             raise
 
+    # -- our plant: scipy's solve_ivp across its events, as the Model Exchange engine always has ------------
+    def _step_ours(self, t0: float, h: float) -> int:
+        from scipy.integrate import solve_ivp
+        if self.changed and self.events is not None:
+            self.x = self._settle()          # the inputs changed: the event iteration first
+        self.changed = False
+        t1 = t0 + h
+        x, ta = self.x, t0
+        for _ in range(MAX_EVENTS):
+            sol = solve_ivp(self._rhs, (ta, t1), x, method=METHOD, rtol=self.rtol, atol=self.atol,
+                            events=self.events)
+            if sol.status < 0:
+                raise SolverError(f"{METHOD} from t = {ta!r} s to {t1!r} s: {sol.message}")
+            x, ta = [float(v) for v in sol.y[:, -1]], float(sol.t[-1])
+            if sol.status == 0:
+                break
+            self._rhs(ta, x)                          # an event at ta
+            x = self._settle()
+            if ta >= t1:
+                break
+        else:
+            raise SolverError(f"more than {MAX_EVENTS} events between t = {t0!r} s and {t1!r} s")
+        self._rhs(t1, x)                              # the state at t1 (and the time) set last
+        self.m.completedIntegratorStep()
+        self.x = x
+        return 0
+
     # -- any other FMU: state, time and step events as FMI defines them -------------------------------------
     def _step_any(self, t0: float, h: float) -> int:
-        try:
-            t1, t, x = t0 + h, t0, self.x
-            if self.event_mode or (self.changed and self.events is not None):
-                x = self._settle()               # a discrete input was set, or the inputs changed
-            self.changed = False
-            for _ in range(MAX_EVENTS):
-                te = self.next_time
-                if te is not None and te <= t:   # a time event, now
-                    self._set_tx(t, x)
-                    x = self._settle()
-                    continue
-                if t >= t1:
-                    break
-                t, x, event = self._integrate(t, x, t1 if te is None or te > t1 else te)
-                if event:
-                    x = self._settle()
-            else:
-                raise SolverError(f"more than {MAX_EVENTS} events between t = {t0!r} s and {t1!r} s")
-            self.x = x
-            return 0
-        except SolverError as exc:
-            self.failure = str(exc)
-            self.messages.append(f"[{self.name} ERROR] {exc}")
-            return 3
-        except Exception as exc:
-            status = getattr(exc, "status", None)
-            if isinstance(status, int):
-                return status
-            raise
+        t1, t, x = t0 + h, t0, self.x
+        if self.event_mode or (self.changed and self.events is not None):
+            x = self._settle()               # a discrete input was set, or the inputs changed
+        self.changed = False
+        for _ in range(MAX_EVENTS):
+            te = self.next_time
+            if te is not None and te <= t:   # a time event, now
+                self._set_tx(t, x)
+                x = self._settle()
+                continue
+            if t >= t1:
+                break
+            t, x, event = self._integrate(t, x, t1 if te is None or te > t1 else te)
+            if event:
+                x = self._settle()
+        else:
+            raise SolverError(f"more than {MAX_EVENTS} events between t = {t0!r} s and {t1!r} s")
+        self.x = x
+        return 0
 
     def _set_tx(self, t: float, x: Any) -> None:
         self.m.setTime(t)

@@ -74,13 +74,15 @@ def install_wheel(wheel: Path, base: Path, env: Dict[str, str]) -> Dict:
     come from the wheel).  ``env`` gains SCARA_COSIM_CACHE = base/cache; base/work is made.  Returns
     {"bin", "site", "env", "work", "cache", "added" (what site-packages gained), "wheel"}."""
     target = base / "venv"
-    venv.EnvBuilder(with_pip=True).create(target)
+    # no pip in the venv (ensurepip costs seconds): this environment's pip installs into it (pip --python)
+    venv.EnvBuilder(with_pip=False).create(target)
     py = target / "bin" / "python"
     site = Path(subprocess.run([str(py), "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
                                capture_output=True, text=True, check=True).stdout.strip())
     before = _listing(site)
     (site / "_scara_test_deps.pth").write_text(sysconfig.get_paths()["purelib"] + "\n")
-    run([py, "-m", "pip", "install", "--no-deps", "--no-index", "-q", wheel], cwd=base, env=env)
+    run([sys.executable, "-m", "pip", "--python", py, "install", "--no-deps", "--no-index", "-q", wheel], cwd=base,
+        env=env)
     added = sorted(set(_listing(site)) - set(before) - {"_scara_test_deps.pth"})
     env["SCARA_COSIM_CACHE"] = str(base / "cache")
     work = base / "work"

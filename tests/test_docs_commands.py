@@ -165,7 +165,8 @@ def _grid_small(arg: str, refine: Optional[int]) -> str:
 
 
 STUDY_SMOKE = {"delay": ["--d", "0", "--bisections", "1", "--map-cells", "2", "--stop-time", "1"],
-               "band": ["--ts", "0.01:0.1:3", "--stop-time", "1"],
+               # two laws: a linear one (its limit from the analysis) and super-twisting (from co-simulation)
+               "band": ["--ts", "0.01:0.1:3", "--stop-time", "1", "--law", "0,4"],
                "chattering": ["--stop-time", "1"],
                "encoder": ["--ts", "0.01:0.1:3", "--bits", "8:10:2", "--stop-time", "1"],
                "estimators": ["--ts", "0.01:0.1:3", "--lambda", "1:60:3", "--stop-time", "1"]}

@@ -216,7 +216,9 @@ def test_cli_and_api_from_another_folder(other, tmp_path_factory):
 
 def test_fmu_and_master_tests(other):
     """The FMU and master tests pass on that interpreter, against the installed wheel."""
-    p = subprocess.run([str(other["bin"] / "python"), "-m", "pytest", "-q", "-p", "no:cacheprovider", *SMOKE_TESTS],
+    # -o addopts=: pyproject's "-n auto" needs pytest-xdist, which that interpreter's dependencies do not hold
+    p = subprocess.run([str(other["bin"] / "python"), "-m", "pytest", "-q", "-p", "no:cacheprovider", "-o", "addopts=",
+                        *SMOKE_TESTS],
                        cwd=other["src"], env=other["env"], capture_output=True, text=True, timeout=900)
     tail = p.stdout.strip().splitlines()[-1] if p.stdout.strip() else ""
     assert p.returncode == 0, p.stdout[-4000:] + p.stderr[-2000:]

@@ -589,7 +589,7 @@ def _writer_argv(command: str, target: Path, fmu_dir: Path) -> List[str]:
         "run+plots": ["run", "--quiet", "--set", "experiment.stop_time=0.5", "--fmus", fmu_dir, "--out", target],
         "build": ["build", "--out", target],
         "reproduce": ["reproduce", "--stop-time", "0.1", "--workers", "2", "--quiet", "--out", target],
-        "sweep": ["sweep", "--grid", "controller.lambda=1:60:600", "--set", "experiment.stop_time=0.05",
+        "sweep": ["sweep", "--grid", "controller.lambda=1:60:60", "--set", "experiment.stop_time=0.05",
                   "--workers", "1", "--quiet", "--no-plots", "--fmus", fmu_dir, "--out", target],
         "export-ssp": ["export-ssp", "--quiet", "--fmus", fmu_dir, "--out", f"{target}.ssp"],
         "analyze": ["analyze", "--plots", target],
@@ -616,6 +616,18 @@ def test_plot_into_a_read_only_result_folder(readonly_result, capsys):
     assert snapshot(readonly_result) == before
 
 
+# sweep writes sweep.json and the CSV header first, then appends a row (about 115 bytes) per cell: with this
+# much room left its 60 cells (about 7 KB of rows) run out of space half-way through the rows
+SWEEP_ROOM = 8192
+
+
+def _fill(folder: Path, room: int) -> None:
+    """Fill the file system of ``folder`` with one file (not hidden, not a result) until ``room`` bytes are free."""
+    st = os.statvfs(folder)
+    with open(folder / "filler", "wb") as fh:
+        fh.write(b"\0" * (st.f_bavail * st.f_frsize - room))
+
+
 @pytest.mark.parametrize("command", WRITERS)
 def test_full_disk(command, full_dir, test_fmus, capsys):
     """ENOSPC half-way: one line, exit 2, and nothing that looks like a result (or a whole one)."""
@@ -623,6 +635,8 @@ def test_full_disk(command, full_dir, test_fmus, capsys):
     cmd = command.split("+")[0]
     need(cmd)
     target = full_dir / "out"
+    if cmd == "sweep":
+        _fill(full_dir, SWEEP_ROOM)
     line = assert_refused(*call(capsys, *_writer_argv(command, target, fmu_dir)), cmd)
     assert "No space left on device" in line
     assert cmd == "analyze" or "free some space" in line    # analyze --plots words it itself

@@ -103,7 +103,7 @@ def plot_folder(folder: Path) -> List[Path]:
         return fig, np.atleast_1d(axes)
 
     def done(fig, name):
-        fig.tight_layout()
+        fixed_layout(fig)
         tmp = stack.enter_context(results.atomic_path(folder / name, suffix=".png"))
         try:
             fig.savefig(tmp, dpi=110)
@@ -144,12 +144,31 @@ def figure(name: str, columns: Mapping[str, np.ndarray], controller: Mapping[str
 
     def done(fig: "Figure", file: str) -> None:
         if file == f"{name}.png":
-            fig.tight_layout()
+            fixed_layout(fig)
             kept.append(fig)
 
     _draw(_Figures, columns, columns["time"], controller.get("lambda", np.nan), controller.get("phi", np.nan),
           plant, title, new, done)
     return kept[0]
+
+
+# margins of the figure set, in inches: the y labels and tick labels on the left, the suptitle on top, the
+# x label below, and between the axes their x tick labels (rows) or y labels (columns)
+_MARGIN = {"left": 0.95, "right": 0.2, "top": 0.5, "bottom": 0.6, "between_rows": 0.55, "between_cols": 1.05}
+
+
+def fixed_layout(fig: "Figure") -> None:
+    """Place the axes of one of the set's figures with fixed margins [in] (the same on every figure of a
+    kind, so the set's figures line up): what tight_layout gives these figures, at half the drawing cost
+    (tight_layout lays out every tick label once more before the figure is drawn)."""
+    w, h = fig.get_size_inches()
+    grid = fig.axes[0].get_subplotspec().get_gridspec() if fig.axes else None
+    rows, cols = grid.get_geometry() if grid is not None else (1, 1)
+    m = _MARGIN
+    ax_h = (h - m["top"] - m["bottom"] - (rows - 1) * m["between_rows"]) / rows
+    ax_w = (w - m["left"] - m["right"] - (cols - 1) * m["between_cols"]) / cols
+    fig.subplots_adjust(left=m["left"] / w, right=1 - m["right"] / w, top=1 - m["top"] / h,
+                        bottom=m["bottom"] / h, hspace=m["between_rows"] / ax_h, wspace=m["between_cols"] / ax_w)
 
 
 def drawable(columns: Mapping[str, Any]) -> List[str]:

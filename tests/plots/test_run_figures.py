@@ -71,3 +71,25 @@ def test_a_spoilt_folder_is_refused_and_nothing_drawn(copy, spoil, fragment):
         run_figures.plot_folder(copy)
     assert fragment in str(exc.value)
     assert not copy.exists() or not list(copy.glob("*.png"))
+
+
+@pytest.mark.parametrize("name", [f[:-4] for f in run_figures.FIGURES])
+def test_the_fixed_layout_keeps_every_label_inside_the_figure_and_apart(result_folder, name):
+    """Each figure's axes, with their tick labels and axis labels, lie inside the figure and overlap neither
+    one another nor the title: the fixed margins leave room for what the figure draws."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    cols, summary, sc = run_figures.load_folder(result_folder)
+    fig = run_figures.figure(name, cols, sc["controller"], sc["plant"], "thesis-fig19: a title as long as the "
+                             "set's (Ts = 0.01 s, lambda = 5.0, phi = 0.02)")
+    renderer = FigureCanvasAgg(fig).get_renderer()
+    inside = fig.bbox
+    boxes = [ax.get_tightbbox(renderer) for ax in fig.axes]
+    title = fig._suptitle.get_window_extent(renderer)
+    for box in boxes + [title]:
+        assert inside.x0 <= box.x0 and box.x1 <= inside.x1 and inside.y0 <= box.y0 and box.y1 <= inside.y1, \
+            (name, box, inside)
+    for i, a in enumerate(boxes):
+        assert not a.overlaps(title), (name, a, title)
+        for b in boxes[i + 1:]:
+            assert not a.overlaps(b), (name, a, b)

@@ -131,11 +131,14 @@ class Session:
         return self.master
 
     def simulate(self, sc: Union["Scenario", "System"], folder: Optional[Path], progress_bar: bool = False,
-                 store: Optional["ColumnStore"] = None, prepared: bool = False) -> Dict[str, Any]:
-        """Co-simulate one system; write the result folder (None: nothing); return the summary."""
+                 store: Optional["ColumnStore"] = None, prepared: bool = False,
+                 early_stop: Union[bool, float] = False) -> Dict[str, Any]:
+        """Co-simulate one system; write the result folder (None: nothing); return the summary.
+        ``early_stop``: the run ends once its outcome is decided (cosim/decide.py; runner.simulate)."""
         from scara_cosim.cosim import runner
         system = sc if prepared else self.prepare(sc)
-        return runner.simulate(system, folder, self._open(system), progress_bar=progress_bar, store=store)
+        return runner.simulate(system, folder, self._open(system), progress_bar=progress_bar, store=store,
+                               early_stop=early_stop)
 
     def close(self) -> None:
         """Terminate and free the instances."""
@@ -152,11 +155,13 @@ class Session:
 
 def simulate(sc: Union["Scenario", "System"], folder: Optional[Path], engine: str = "fmpy",
              fmus: Optional[Path] = None, echo: Echo = lambda line: None, progress_bar: bool = False,
-             quiet: bool = True, store: Optional["ColumnStore"] = None) -> Dict[str, Any]:
+             quiet: bool = True, store: Optional["ColumnStore"] = None,
+             early_stop: Union[bool, float] = False) -> Dict[str, Any]:
     """Co-simulate one system (or the scenario's) with ``engine``; write the result folder (None: nothing);
     return the summary.
 
-    ``store``: every row also kept in memory (the API's ``Result.data``).  ``fmus``: our models' FMUs
+    ``store``: every row also kept in memory (the API's ``Result.data``); ``early_stop``: the run ends
+    once its outcome is decided (cosim/decide.py).  ``fmus``: our models' FMUs
     (default: built when missing or stale, saying so on stderr unless ``quiet``); ``echo`` gets the
     system's warnings and notes and the FMUs' messages.  Bad input is refused (UserError) before
     anything is written, and FMUs that cannot be used leave no empty result folder behind."""
@@ -178,7 +183,8 @@ def simulate(sc: Union["Scenario", "System"], folder: Optional[Path], engine: st
     for n in system.notes:
         echo(f"note: {n}")
     with session:
-        return session.simulate(system, folder, progress_bar=progress_bar, store=store, prepared=True)
+        return session.simulate(system, folder, progress_bar=progress_bar, store=store, prepared=True,
+                                early_stop=early_stop)
 
 
 def _missing_folders(folder: Path) -> List[Path]:

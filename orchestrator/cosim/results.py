@@ -15,12 +15,12 @@ import warnings
 from array import array
 from collections import deque
 from pathlib import Path
-from typing import Any, Dict, List, Optional, Tuple, cast
+from typing import Any, Dict, List, Optional, Tuple, Union, cast
 
 import numpy as np
 
 from scara_cosim import atomic
-from scara_cosim.cosim import csvchunk, judge
+from scara_cosim.cosim import csvchunk, decide, judge
 from scara_cosim.cosim.columns import ColumnStore
 from scara_cosim.system.model import System
 
@@ -76,18 +76,27 @@ class ResultSink:
 
     Called as ``sink(t, row)`` with the master's row (a ctypes array of the system's columns, reused
     from point to point); returns False to stop the run once a divergence bound is passed, or a value
-    that is not a finite number appears (``nonfinite``: the time and the column)."""
+    that is not a finite number appears (``nonfinite``: the time and the column), or, with ``early``,
+    once the judge's early decision rule has decided the outcome (cosim/decide.py: checked every
+    window; the chunk is then a whole number of windows).  ``early``: True, or a time T [s]: the rule's
+    virtual tail is then the last 20 % of T instead of the stop time's (a run longer than its loop's
+    own stop time, for lack of a model of it: decided on the tail its own stop time gives)."""
 
     def __init__(self, folder: Optional[Path], system: System, store: Optional[ColumnStore] = None,
-                 chunk: int = 4096, rows_per_period: int = 1):
+                 chunk: int = 4096, rows_per_period: int = 1, early: Union[bool, float] = False):
         self.folder = Path(folder) if folder is not None else None
         self.store = store          # every row also kept in memory here (the API's Result.data)
         self.stop_time = system.stop_time
-        self.chunk = chunk
         self.names = ["time"] + [c.name for c in system.columns]
         self.width = len(self.names)
         self.judge = judge.for_system(system, rows_per_period)
         self._bad = self.judge.bad
+        tail_n = None if early is True or not early else max(1, int(round(float(early) / system.period)))
+        self.early = bool(early) and self.judge.early(tail_n)
+        self._every = (decide.window_samples(min(system.n_periods, tail_n or system.n_periods)) * rows_per_period
+                       if self.early else chunk)      # rows between checks
+        self.chunk = self._every * max(1, chunk // self._every) if self.early else chunk
+        self._mark = self._every        # the next row count (in this chunk) at which to check
         self._rows = array("d")         # rows of this chunk, flat: time, then the columns
         self._bytes: Any = None         # (row, its bytes)
         self.i = 0
@@ -128,9 +137,28 @@ class ResultSink:
             self.t_diverged = t
             self._flush()
             return False
+        if self.i == self._mark:
+            return self._check()
+        return True
+
+    def _check(self) -> bool:
+        """At a mark: the window to the early rule (with ``early``), the chunk written when it is full."""
+        if self.early:
+            block = np.frombuffer(self._rows, dtype=float).reshape(self.i, self.width)[self.i - self._every:]
+            decided = self.judge.window(block) is not None
+            del block
+            if decided:
+                self._flush()
+                return False
         if self.i == self.chunk:
             return self._flush()
+        self._mark += self._every
         return True
+
+    @property
+    def decision(self) -> Any:
+        """The judge's early decision that ended the run (None: none)."""
+        return self.judge.decision
 
     def _bind(self, row: Any) -> Tuple[Any, Any]:
         if len(row) != self.width - 1:
@@ -155,6 +183,7 @@ class ResultSink:
         del block                       # the view must go before the rows can be cleared
         del self._rows[:]
         self.i = 0
+        self._mark = self._every
         return ok
 
     def _block(self, block: np.ndarray) -> None:

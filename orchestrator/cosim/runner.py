@@ -7,7 +7,7 @@ import platform
 import time
 from importlib import metadata
 from pathlib import Path
-from typing import Any, Callable, Dict, List, Optional, Protocol, Tuple
+from typing import Any, Callable, Dict, List, Optional, Protocol, Tuple, Union
 
 from scara_cosim import atomic
 from scara_cosim.cosim import plan as plan_mod, results, summary as summary_mod
@@ -63,21 +63,25 @@ def rows(system: System) -> int:
 
 
 def simulate(sc: System, folder: Optional[Path], master: Engine,
-             progress_bar: bool = False, store: Optional[ColumnStore] = None) -> Dict[str, Any]:
+             progress_bar: bool = False, store: Optional[ColumnStore] = None,
+             early_stop: Union[bool, float] = False) -> Dict[str, Any]:
     """Co-simulate the system ``sc`` with ``master``; write the result folder (unless None); return the summary.
 
-    ``store`` (optional) also keeps every row in memory, as the run goes.
+    ``store`` (optional) also keeps every row in memory, as the run goes.  ``early_stop``: the run ends
+    as soon as its outcome is decided (cosim/decide.py): ``stop_reason`` "decided", ``complete`` true,
+    the outcome the rule decided, and the summary's ``early_stop`` says by which rule and when; a time
+    T [s] instead of True: decided on the tail of a run of T (results.ResultSink).
 
     Ctrl-C stops the run between FMU calls and leaves result.partial.csv and a summary
     with ``"complete": false`` (a Ctrl-C while the finished result is written takes
     effect once it is whole).  Any other failure on the way (a full disk, a bug) leaves
     no result file, no summary and no stream behind."""
     with deferred_interrupts():
-        return _simulate(sc, folder, master, progress_bar, store)
+        return _simulate(sc, folder, master, progress_bar, store, early_stop)
 
 
 def _simulate(sc: System, folder: Optional[Path], master: Engine, progress_bar: bool,
-              store: Optional[ColumnStore]) -> Dict[str, Any]:
+              store: Optional[ColumnStore], early_stop: Union[bool, float] = False) -> Dict[str, Any]:
     started: List[atomic.Background] = []   # scenario.toml, units.json: fsynced in a thread during the run
     if folder is not None:
         folder = prepare_folder(folder)
@@ -95,7 +99,7 @@ def _simulate(sc: System, folder: Optional[Path], master: Engine, progress_bar: 
             [(folder / results.SCENARIO, summary_mod.scenario_toml(sc)),
              (folder / results.UNITS, results.json_text(unit_table))], before=remove_stale)]
     try:
-        return _run(sc, folder, master, progress_bar, started, store)
+        return _run(sc, folder, master, progress_bar, started, store, early_stop)
     except BaseException:
         for job in started:         # nothing is left going on behind a failure
             job.wait(quiet=True)
@@ -103,9 +107,11 @@ def _simulate(sc: System, folder: Optional[Path], master: Engine, progress_bar: 
 
 
 def _run(sc: System, folder: Optional[Path], master: Engine, progress_bar: bool,
-         started: List[atomic.Background], store: Optional[ColumnStore]) -> Dict[str, Any]:
+         started: List[atomic.Background], store: Optional[ColumnStore],
+         early_stop: Union[bool, float]) -> Dict[str, Any]:
     stop = sc.stop_time
-    sink = results.ResultSink(folder, sc, store=store, rows_per_period=len(plan_mod.make(sc).points))
+    sink = results.ResultSink(folder, sc, store=store, rows_per_period=len(plan_mod.make(sc).points),
+                              early=early_stop)
     bar = _progress(stop, sc.name) if progress_bar else None
     t0 = time.perf_counter()
     info: Optional[RunInfo] = None
@@ -117,7 +123,7 @@ def _run(sc: System, folder: Optional[Path], master: Engine, progress_bar: bool,
             for job in started:         # the older run's files are gone before this run's are in place
                 job.wait()
             sink.finish(complete=False)
-            summary = summary_mod.summary(sc, master, sink, None, wall, interrupted=True)
+            summary = summary_mod.summary(sc, master, sink, None, wall, interrupted=True, early_stop=early_stop)
             if folder is not None:
                 results.write_json(folder / results.SUMMARY, summary)
         except Exception:
@@ -134,7 +140,9 @@ def _run(sc: System, folder: Optional[Path], master: Engine, progress_bar: bool,
         wall = time.perf_counter() - t0
         if info.stop_reason == "stopped" and sink.nonfinite is not None:
             info = summary_mod.nonfinite(sc, info, sink.nonfinite)
-        ended_ok = info.completed or (info.stop_reason == "stopped" and sink.t_diverged is not None)
+        # a run that stopped at a bound, or once its outcome was decided, ended properly
+        ended_ok = info.completed or (info.stop_reason == "stopped" and (sink.t_diverged is not None
+                                                                        or sink.decision is not None))
         for job in started:             # the older run's files are gone before this run's are in place
             job.wait()
         # result.csv's fsync and rename go on in a thread while summary.json is written and fsynced;
@@ -144,7 +152,7 @@ def _run(sc: System, folder: Optional[Path], master: Engine, progress_bar: bool,
             csv_job.wait()              # the tail is read back from the CSV
         if not info.completed:
             sink.tail_of_early_stop()
-        summary = summary_mod.summary(sc, master, sink, info, wall)
+        summary = summary_mod.summary(sc, master, sink, info, wall, early_stop=early_stop)
         if folder is not None:
             results.write_json(folder / results.SUMMARY, summary, after=csv_job)
     except BaseException:

@@ -12,9 +12,9 @@ from __future__ import annotations
 import functools
 import platform
 from importlib import metadata
-from typing import Any, Dict, Optional, Tuple
+from typing import Any, Dict, Optional, Tuple, Union
 
-from scara_cosim.cosim import results
+from scara_cosim.cosim import decide, results
 from scara_cosim.cosim.master import RunInfo
 from scara_cosim.system.model import System
 
@@ -58,9 +58,12 @@ def nonfinite(system: System, info: RunInfo, where: Tuple[float, str, float]) ->
 
 
 def summary(system: System, master: Any, sink: results.ResultSink, info: Optional[RunInfo], wall: float,
-            interrupted: bool = False) -> Dict[str, Any]:
-    """summary.json of a run of ``system`` (``info`` None: interrupted)."""
+            interrupted: bool = False, early_stop: Union[bool, float] = False) -> Dict[str, Any]:
+    """summary.json of a run of ``system`` (``info`` None: interrupted); ``early_stop``: the run had early
+    decisions (its ``early_stop`` entry: ``decided_by`` a rule of cosim/decide.py, "bound" (a divergence
+    bound), "tail" (the stop time reached: the tail test), or null (failed or interrupted))."""
     fig = sink.judge.figures(sink.t_diverged is not None)
+    decision = sink.decision
     if interrupted or info is None:
         outcome, complete, reason, t_end, message = None, False, "interrupted", sink.t_last, "interrupted by the user"
     elif info.stop_reason == "fmu_error":
@@ -68,7 +71,8 @@ def summary(system: System, master: Any, sink: results.ResultSink, info: Optiona
     else:
         diverged = sink.t_diverged is not None
         outcome, complete = fig["outcome"], True
-        reason, t_end, message = "diverged" if diverged else "completed", info.t_end, ""
+        reason = "diverged" if diverged else "decided" if decision is not None else "completed"
+        t_end, message = info.t_end, ""
     simulated = t_end if t_end else 0.0
     out: Dict[str, Any] = {
         "format_version": results.FORMAT_VERSION,
@@ -89,6 +93,8 @@ def summary(system: System, master: Any, sink: results.ResultSink, info: Optiona
         "fmu_log": (info.log[-20:] if info else []),
     }
     out.update({k: v for k, v in fig.items() if k != "outcome"})
+    if early_stop:
+        out["early_stop"] = _early(reason, decision, sink.early)
     extra = getattr(master, "summary_keys", None)      # what an engine says of itself (libcosim)
     if extra is not None:
         out.update(extra())
@@ -104,6 +110,17 @@ def summary(system: System, master: Any, sink: results.ResultSink, info: Optiona
     if info is not None and info.stop_reason == "fmu_error" and info.component is not None:
         out["failure"] = {"component": info.component, "call": info.call, "status": info.status, "time": info.t_end}
     out.update(_loop(system, master))
+    return out
+
+
+def _early(reason: str, decision: Any, watched: bool) -> Dict[str, Any]:
+    """summary.json's ``early_stop``: by which rule the run ended and when (cosim/decide.py)."""
+    out = decide.as_dict(decision)
+    if reason == "diverged":
+        out["decided_by"] = "bound"
+    elif reason in ("fmu_error", "interrupted"):
+        out["decided_by"] = None
+    out["watched"] = watched          # False: the system's outcome rule has nothing to decide ("none")
     return out
 
 

@@ -23,7 +23,7 @@ period, a switching one at every sample or two.
 from __future__ import annotations
 
 import math
-from typing import Any, Dict
+from typing import Any, Dict, Optional, Tuple
 
 import numpy as np
 
@@ -47,11 +47,14 @@ def _max(a: np.ndarray) -> float:
 
 
 def outcome(t: np.ndarray, e: np.ndarray, tau: np.ndarray, Ts: float, omega_ref: float,
-            bound_passed: bool) -> Dict[str, Any]:
+            bound_passed: bool, tail: Optional[Tuple[float, float]] = None) -> Dict[str, Any]:
     """The outcome and its figures from the sample-instant series t [s], e (n x 2) [rad] and
-    tau (n x 2) [N.m] of what ran; ``bound_passed``: the run stopped at a divergence bound."""
+    tau (n x 2) [N.m] of what ran; ``bound_passed``: the run stopped at a divergence bound; ``tail``:
+    (start, start of its second half) [s] of the tail (default: the last 20 % and 10 % of the run)."""
     t_end = float(t[-1]) if t.size else 0.0
     t_tail, t_mid = (1 - classify.TAIL) * t_end, (1 - classify.TAIL / 2) * t_end
+    if tail is not None:
+        t_tail, t_mid = tail
     tail, late = t >= t_tail, t >= t_mid
     first = tail & ~late
     max_e = _max(e[tail])

@@ -107,7 +107,7 @@ def sweep(scenario: Union[str, "os.PathLike[str]", None] = None, *, grid: GridSp
           fmus: Optional[PathLike] = None, progress: bool = False, reuse: bool = True,
           adaptive_stop: bool = True, max_stop_time: Optional[float] = None,
           controller_fmu: Optional[PathLike] = None, plant_fmu: Optional[PathLike] = None,
-          refine: Optional[int] = None) -> SweepTable:
+          refine: Optional[int] = None, early_stop: bool = True) -> SweepTable:
     """Co-simulate a grid of one or two plant/controller parameters (``scara-cosim sweep``).
 
     grid       per parameter (START, STOP, COUNT), both ends included, in the parameter's unit:
@@ -126,6 +126,11 @@ def sweep(scenario: Union[str, "os.PathLike[str]", None] = None, *, grid: GridSp
     refine     LEVELS: co-simulate a coarse grid (every 2^LEVELS-th point and its lines) and then only
                where co-simulated outcomes differ; the other cells are inferred (studies/refine.py;
                column ``cell``: ran | inferred, ``inferred_from``: the ids they come from). None: every cell.
+    early_stop each cell ends as soon as its outcome is decided (cosim/decide.py); ``stop_time`` is then
+               when it stopped [s], ``budget`` the stop time it had [s] and ``decided_by`` the rule that
+               ended it; a loop that no model describes (another tool's FMU) gets the longest budget
+               (``max_stop_time``) to show its outcome.  False: every cell runs its whole stop time, as
+               before early decisions (the same table, bit for bit, but the wall times).
 
     Returns every cell in cell order, as sweep.csv holds them (SweepTable)."""
     from scara_cosim.cosim import setups
@@ -155,7 +160,8 @@ def sweep(scenario: Union[str, "os.PathLike[str]", None] = None, *, grid: GridSp
     sw = sweep_mod.sweep(None if out is None else Path(out), axes, base, setup,
                          (str(paths["ScaraPlant"]), str(paths["DsmcController"])), workers=workers,
                          scheduler=scheduler, resume=resume, progress=progress, reuse=reuse,
-                         adaptive_stop=adaptive_stop, max_stop_time=max_stop_time, refine=refine)
+                         adaptive_stop=adaptive_stop, max_stop_time=max_stop_time, refine=refine,
+                         early_stop=early_stop)
     rows = [{c: (None if sw.done[i].get(c) in (None, "") else sw.done[i][c]) for c in sw.columns}
             for i in sorted(sw.done)]
     return SweepTable(rows, sw.columns, axes, setup, None if out is None else Path(out), sw.counts())

@@ -27,6 +27,14 @@ enough for its slowest mode to decay or grow by 1e6, at most --max-stop-time
 (default: 10 x the scenario's or 20000 samples, the longer); sweep.csv records
 the stop_time each cell used.
 --no-adaptive-stop runs every cell for the scenario's stop_time.
+Each cell ends as soon as its outcome is decided (early decisions: the tail
+test applied to the latest 20 % of the cell's stop time, with margins; a loop
+of another tool's FMU, which no model describes, gets the longest stop time to
+decide in); sweep.csv's stop_time is then when it stopped, budget the stop time
+it had, decided_by the rule that ended it (growth, switching, floor, decay,
+smooth; bound: a divergence bound; tail: it ran to its stop time).
+--no-early-stop runs every cell to its stop time (sweep.csv as before, without
+those columns).
 --refine LEVELS (two axes): co-simulate every 2^LEVELS-th point of each axis
 and every cell on the lines through them, then, level by level, only where
 co-simulated outcomes differ; the cells between are inferred (sweep.csv column
@@ -73,6 +81,8 @@ def register(sub) -> None:
                    help="mark the co-simulated cells in map.png (useful with --refine)")
     p.add_argument("--no-adaptive-stop", action="store_true",
                    help="run every cell for the scenario's stop_time (default: longer near stability limits)")
+    p.add_argument("--no-early-stop", action="store_true",
+                   help="run every cell to its stop time (default: end a cell once its outcome is decided)")
     p.add_argument("--max-stop-time", type=float, default=None, metavar="T",
                    help="longest adaptive stop time of a cell [s] (default: 10 x the scenario's stop_time "
                         "or 20000 samples, the longer)")
@@ -95,7 +105,7 @@ def run(args: argparse.Namespace) -> int:
                           fmus=args.fmus, progress=not args.quiet, reuse=not args.no_reuse,
                           adaptive_stop=not args.no_adaptive_stop, max_stop_time=args.max_stop_time,
                           controller_fmu=args.controller_fmu, plant_fmu=args.plant_fmu,
-                          refine=args.refine)
+                          refine=args.refine, early_stop=not args.no_early_stop)
     except KeyboardInterrupt:
         print(f"scara-cosim sweep: interrupted; every finished cell is in {out}/sweep.csv: "
               f"complete it with the same command and --resume", file=sys.stderr)

@@ -10,7 +10,7 @@ stop time used is recorded per cell (sweep.csv ``stop_time``).
 from __future__ import annotations
 
 import math
-from typing import Optional
+from typing import Any, Dict, Optional, Union
 
 from scara_cosim.analysis import laws
 from scara_cosim.controller import variables as controller_vars
@@ -30,28 +30,67 @@ CAP_SAMPLES = 20000   # ... or this many samples, whichever is longer (a run of 
 MIN_SAMPLES = math.ceil(classify.MIN_SIGN_CHANGES / classify.MIN_SIGN_RATE / classify.TAIL)
 
 
-def stop_time(sc: scenario.Scenario, factor: float = FACTOR, max_stop: Optional[float] = None) -> float:
+def stop_time(sc: scenario.Scenario, factor: float = FACTOR, max_stop: Optional[float] = None,
+              early: bool = False) -> float:
     """Stop time [s] for ``sc``: max(its stop_time, n Ts) with n as in the module docstring (and at least
     MIN_SAMPLES, without which the classifier cannot see chattering), capped at
     ``max_stop`` [s] (default: CAP x its stop_time or CAP_SAMPLES samples, the longer), in whole samples.
     A setup that no model describes (Euler plant with a delay or substeps, a foreign FMU) keeps its stop_time;
-    a law that is not linear (super-twisting) runs at least MIN_SAMPLES."""
+    a law that is not linear (super-twisting) runs at least MIN_SAMPLES.  With ``early`` (the run ends once
+    its outcome is decided, cosim/decide.py) a loop without a predicted model gets ``max_stop`` or CAP x its
+    stop_time instead: the run itself decides when it has shown its outcome (``decided_on``)."""
     c, base = sc.controller, sc.experiment["stop_time"]
-    if sc.is_foreign:         # no model of ours describes a foreign FMU's loop
-        return base
-    cap = default_cap(base, c["Ts"]) if max_stop is None else max_stop
-    d = controller_vars.delay_fraction(c)
-    model = laws.model_for(d, sc.master["algorithm"], sc.plant["integrator"] == plant_vars.EULER,
-                           sc.experiment["plant_substeps"])
-    if model is None or cap <= base:
+    Ts = sc.Ts
+    cap = default_cap(base, Ts) if max_stop is None else max_stop
+    model = _model(sc)
+    if model is None:
+        if not early:
+            return base
+        longest = CAP * base if max_stop is None else max_stop
+        return base if longest <= base else scenario.whole_samples(longest, Ts)
+    if cap <= base:
         return base
     if laws.LAWS[c["law"]] not in laws.LINEAR:         # no predicted loop: only what the classifier needs
         n = float(MIN_SAMPLES)
         return base if n * c["Ts"] <= base else scenario.whole_samples(min(cap, n * c["Ts"]), c["Ts"])
+    d = controller_vars.delay_fraction(c)
     n = laws.slowest_samples(c["law"], model, c["lambda"] * c["Ts"], c["alpha"], c["gamma"], c["phi"], d, factor)
     n = max(n, MIN_SAMPLES)
     want = min(cap, n * c["Ts"]) if math.isfinite(n) else cap
     return base if want <= base else scenario.whole_samples(want, c["Ts"])
+
+
+def _model(sc: scenario.Scenario) -> Optional[str]:
+    """The analysis model of ``sc``'s loop with our controller (analysis/laws.py), None when none describes it."""
+    if sc.is_foreign:         # no model of ours describes a foreign FMU's loop
+        return None
+    c = sc.controller
+    return laws.model_for(controller_vars.delay_fraction(c), sc.master["algorithm"],
+                          sc.plant["integrator"] == plant_vars.EULER, sc.experiment["plant_substeps"])
+
+
+def decided_on(sc: scenario.Scenario) -> Union[bool, float]:
+    """What early decisions of ``sc``'s run look at (``early_stop`` of runner.simulate): True (the tail of
+    its own stop time) where a model predicts its loop; where none does, the tail of the stop time
+    ``sc`` was given (its run may last up to ``stop_time(early=True)``, longer: what its tail shows is
+    extrapolated to the longer run's, decide.Decider)."""
+    return True if _model(sc) is not None else float(sc.experiment["stop_time"])
+
+
+def prepare_cell(cell: Dict[str, Any], base: Dict[str, Dict[str, Any]], adaptive: bool,
+                 max_stop: Optional[float], early: bool) -> Dict[str, Any]:
+    """A sweep cell (``{"id", "values"}``) as it runs: with ``adaptive``, its stop time from ``stop_time``
+    (``experiment.stop_time`` among its values); with ``early``, marked to end once decided (``early_stop``:
+    what ``decided_on`` says of it)."""
+    from scara_cosim.studies.grid import cell_data
+    c = dict(cell)
+    if adaptive or early:
+        sc = scenario.resolve(cell_data(base, c["values"]))
+        if early:
+            c["early_stop"] = decided_on(sc) if adaptive else True
+        if adaptive:
+            c["values"] = {**c["values"], "experiment.stop_time": stop_time(sc, max_stop=max_stop, early=early)}
+    return c
 
 
 def default_cap(stop_time: float, Ts: float) -> float:

@@ -270,13 +270,14 @@ class CellQueue(deque):
 class Plan:
     """A refined sweep of ``levels`` over the two axes of the Sweep ``sw`` (rows it holds are resumed)."""
 
-    def __init__(self, sw: Any, levels: int, adaptive_stop: bool, max_stop_time: Optional[float]):
+    def __init__(self, sw: Any, levels: int, adaptive_stop: bool, max_stop_time: Optional[float],
+                 early_stop: bool = False):
         from scara_cosim.studies.grid import make_cells
         self.sw = sw
         self.nx, self.ny = (len(a.values) for a in sw.axes)
         self.ref = Refinement(self.nx, self.ny, levels)
         self.all_cells = make_cells(sw.axes)
-        self.adaptive_stop, self.max_stop_time = adaptive_stop, max_stop_time
+        self.adaptive_stop, self.max_stop_time, self.early_stop = adaptive_stop, max_stop_time, early_stop
         for cid in [c for c, r in sw.done.items() if r.get("cell") == "inferred" or r.get("status") == "inferred"]:
             del sw.done[cid]                     # inferred once, inferred again from the cells run
         for cid, row in sorted(sw.done.items()):
@@ -284,14 +285,9 @@ class Plan:
         self.queue = CellQueue(self.ref, self._cell)
 
     def _cell(self, cid: int) -> Dict[str, Any]:
-        c = dict(self.all_cells[cid])
-        if self.adaptive_stop:
-            from scara_cosim.studies import adaptive_stop as adaptive
-            from scara_cosim.studies.grid import cell_data
-            from scara_cosim.system import scenario
-            sc = scenario.resolve(cell_data(self.sw.base, c["values"]))
-            c["values"] = {**c["values"], "experiment.stop_time": adaptive.stop_time(sc, max_stop=self.max_stop_time)}
-        return c
+        from scara_cosim.studies import adaptive_stop as adaptive
+        return adaptive.prepare_cell(self.all_cells[cid], self.sw.base, self.adaptive_stop, self.max_stop_time,
+                                     self.early_stop)
 
     def on_row(self, row: Dict[str, Any]) -> None:
         """A co-simulated row (before the Sweep records it): marked ``ran``, and refined on."""

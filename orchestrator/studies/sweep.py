@@ -44,6 +44,9 @@ SWEEP_META = "sweep.json"
 FORMAT_VERSION = 1
 RESULT_FIELDS = ("outcome", "max_abs_e_tail", "max_abs_s_tail", "t_diverged", "wall_time_s",
                  "stop_time", "status", "attempts", "error")
+# with early decisions: which rule ended the cell (cosim/decide.py; "bound", "tail") and the stop time it had
+# (``stop_time`` is then when it stopped)
+EARLY_FIELDS = ("decided_by", "budget")
 KILL_HOOK = "SCARA_COSIM_TEST_KILL_CELL"   # tests: "ID:MARKERFILE" makes the worker die once on cell ID
 HOLD_HOOK = "SCARA_COSIM_TEST_HOLD_DIR"    # tests: see _test_hold_hook
 
@@ -115,16 +118,20 @@ def run_cell(base: Dict[str, Dict[str, Any]], cell: Dict[str, Any]) -> Dict[str,
     _test_kill_hook(cell["id"])
     _test_hold_hook(f"cell-{cell['id']}")
     row: Dict[str, Any] = {"id": cell["id"], **cell["values"]}
+    early = cell.get("early_stop") or False          # True, or the stop time whose tail decides
     t0 = time.perf_counter()
     try:
         sc = scenario.resolve(cell_data(base, cell["values"]))
-        summary = _session().simulate(sc, None)
+        summary = _session().simulate(sc, None, early_stop=early)
         if summary["stop_reason"] == "fmu_error":
             row.update(outcome="", status="failed", error=summary["message"][:300])
         else:
             row.update(outcome=summary["outcome"], status="done", error="")
         row.update(max_abs_e_tail=summary["max_abs_e_tail"], max_abs_s_tail=summary["max_abs_s_tail"],
                    t_diverged=summary["t_diverged"], stop_time=sc.experiment["stop_time"])
+        if early:
+            row.update(stop_time=summary["t_end"], budget=sc.experiment["stop_time"],
+                       decided_by=summary["early_stop"]["decided_by"] or "")
     except UserError as exc:
         row.update(outcome="", status="failed", error=str(exc)[:300])
     row["wall_time_s"] = time.perf_counter() - t0
@@ -188,7 +195,9 @@ class Sweep:
         self.axes = list(axes)
         self.base = base
         self.setup = setup
-        self.columns = ["id"] + [a.name for a in self.axes] + list(RESULT_FIELDS)
+        self.early = bool(stop_rule and stop_rule.get("early_stop"))
+        self.columns = ["id"] + [a.name for a in self.axes] + list(RESULT_FIELDS) + (
+            list(EARLY_FIELDS) if self.early else [])
         self.meta = {"format_version": FORMAT_VERSION, "grid": [a.as_dict() for a in self.axes],
                      "setup": setup, "scenario": base}
         if stop_rule is not None:
@@ -422,13 +431,18 @@ def run_dask(base, cells: Sequence[Dict[str, Any]], fmus: Tuple[str, str], addre
 def sweep(folder: Optional[Path], axes: Sequence[Axis], base_sc: scenario.Scenario, setup: str,
           fmus: Tuple[str, str], workers: int = 0, scheduler: Optional[str] = None,
           resume: bool = False, progress: bool = True, reuse: bool = True,
-          adaptive_stop: bool = True, max_stop_time: Optional[float] = None, refine: Optional[int] = None) -> Sweep:
+          adaptive_stop: bool = True, max_stop_time: Optional[float] = None, refine: Optional[int] = None,
+          early_stop: bool = False) -> Sweep:
     """Run (or complete) a sweep into ``folder`` (None: nothing written); returns the Sweep with every
     finished row.
 
     ``adaptive_stop``: each cell runs at least the scenario's stop time, longer where its predicted
     loop is slow (studies/adaptive_stop.py), up to ``max_stop_time`` [s] (default: 10 x the
     scenario's or 20000 samples, the longer).
+    ``early_stop``: each cell ends as soon as its outcome is decided (cosim/decide.py); sweep.csv's
+    ``stop_time`` is then when it stopped, ``budget`` the stop time it had and ``decided_by`` the rule
+    that ended it.  With ``adaptive_stop``, a loop that no model describes (another tool's FMU) has the
+    longest budget, ``max_stop_time``, instead of the scenario's stop time: it is judged on what it does.
     ``refine``: LEVELS of adaptive refinement of a two-axis grid (studies/refine.py; None: every cell).
     FMUs that cannot be used are refused (UserError) before the folder is touched."""
     from scara_cosim import engines
@@ -438,18 +452,20 @@ def sweep(folder: Optional[Path], axes: Sequence[Axis], base_sc: scenario.Scenar
     with engines.Session("fmpy", paths=paths) as probe:     # every FMU opened and instantiated: refused here
         probe._open(probe.prepare(base_sc))
     base = _jsonable(base_sc.as_dict())
-    stop_rule = {"adaptive": bool(adaptive_stop), "factor": adaptive.FACTOR,
-                 "max_stop_time": max_stop_time if max_stop_time is not None else
-                 f"max({adaptive.CAP:g} x stop_time, {adaptive.CAP_SAMPLES} samples)"} \
+    stop_rule: Dict[str, Any] = {"adaptive": bool(adaptive_stop), "factor": adaptive.FACTOR,
+                                 "max_stop_time": max_stop_time if max_stop_time is not None else
+                                 f"max({adaptive.CAP:g} x stop_time, {adaptive.CAP_SAMPLES} samples)"} \
         if adaptive_stop else {"adaptive": False}
+    if early_stop:
+        from scara_cosim.cosim import decide
+        stop_rule["early_stop"] = decide.thresholds()
     sw = Sweep(folder, axes, base, setup, resume, stop_rule, refine)
     # a refined sweep: the cells come from the refinement as outcomes arrive
-    plan = refine_mod.Plan(sw, refine, adaptive_stop, max_stop_time) if refine is not None else None
+    plan = (refine_mod.Plan(sw, refine, adaptive_stop, max_stop_time, early_stop) if refine is not None
+            else None)
     cells = [c for c in make_cells(axes) if c["id"] not in sw.done] if plan is None else plan.queue
-    if adaptive_stop and plan is None:
-        for c in cells:
-            sc = scenario.resolve(cell_data(base, c["values"]))
-            c["values"] = {**c["values"], "experiment.stop_time": adaptive.stop_time(sc, max_stop=max_stop_time)}
+    if plan is None:
+        cells = [adaptive.prepare_cell(c, base, adaptive_stop, max_stop_time, early_stop) for c in cells]
     total = len(cells) + len(sw.done)
     bar = None
     if progress:

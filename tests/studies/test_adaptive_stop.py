@@ -65,7 +65,11 @@ def test_sweep_records_the_stop_time_used_and_can_turn_it_off(tmp_path_factory, 
                 "--quiet", "--no-plots", *flag]
         assert main(argv) == 0, capsys.readouterr().err
         with open(out / "sweep.csv", encoding="utf-8") as fh:
-            stops[bool(flag)] = [float(r["stop_time"]) for r in csv.DictReader(fh)]
+            rows = list(csv.DictReader(fh))
+        # the stop time each cell had (with early decisions, the default, its budget; stop_time is
+        # then when it stopped, never later)
+        stops[bool(flag)] = [float(r["budget"]) for r in rows]
+        assert all(float(r["stop_time"]) <= float(r["budget"]) for r in rows)
     far, near = stops[False]
     assert far == pytest.approx(4.0, abs=ts_far) and near > 10 * 4.0 - 1e-9 - ts_near
     assert all(s == pytest.approx(4.0, abs=ts_near) for s in stops[True])

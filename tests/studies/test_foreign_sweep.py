@@ -140,9 +140,10 @@ def data_lines(path: Path) -> int:
 
 @pytest.fixture(scope="module")
 def pd_map(tmp_path_factory, fmu_dir, foreign):
-    """The C PD's Ts x kp1 map swept through the CLI on 2 local workers: (folder, rows by id, stdout)."""
+    """The C PD's Ts x kp1 map swept through the CLI on 2 local workers, every cell for the scenario's
+    stop time (--no-early-stop): (folder, rows by id)."""
     out = tmp_path_factory.mktemp("pd_map") / "sweep"
-    args = argv(out, fmu_dir, PD_GRID, PD_SETS, "--controller-fmu", foreign["pd"])
+    args = argv(out, fmu_dir, PD_GRID, PD_SETS, "--controller-fmu", foreign["pd"], "--no-early-stop")
     code = cli.main([str(a) for a in args])
     assert code == 0
     return out, rows_of(out)
@@ -190,7 +191,7 @@ def test_degree_pd_map_through_the_api_is_the_c_pd_map(pd_map, fmu_dir, deg_toml
     rounding of the unit conversions."""
     kp = [100.0 * F.DEG / 1000.0, 400.0 * F.DEG / 1000.0]     # kN.m/deg
     table = scara_cosim.sweep(deg_toml, grid={"controller.period": (0.01, 0.2, 3), "controller.kp1": (kp[0], kp[1], 2)},
-                              out=tmp_path / "deg", workers=2, fmus=fmu_dir)
+                              out=tmp_path / "deg", workers=2, fmus=fmu_dir, early_stop=False)
     assert [r["id"] for r in table] == list(range(N_PD)) and table.folder == tmp_path / "deg"
     assert table.columns[:3] == ["id", "controller.period", "controller.kp1"]
     assert table.grid("outcome").shape == (3, 2)
@@ -219,7 +220,8 @@ def test_interrupted_foreign_sweep_resumes_to_the_uninterrupted_table(pd_map, fm
     never a sleep): exit 130, the finished cells kept; --resume completes the table, equal to the
     uninterrupted map."""
     out = tmp_path / "sweep"
-    args = [str(a) for a in argv(out, fmu_dir, PD_GRID, PD_SETS, "--controller-fmu", foreign["pd"], "--no-plots")]
+    args = [str(a) for a in argv(out, fmu_dir, PD_GRID, PD_SETS, "--controller-fmu", foreign["pd"], "--no-plots",
+                                 "--no-early-stop")]
     hold = S.Hold(tmp_path / "hold", [f"cell-{i}" for i in range(3, N_PD)], sweep.HOLD_HOOK)
     proc = subprocess.Popen([sys.executable, "-m", "scara_cosim.cli", *args], cwd=str(H.ROOT), env=hold.env(),
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
@@ -264,7 +266,7 @@ def test_integer_and_boolean_axes(fmu_dir, foreign, tmp_path, capsys):
     out = tmp_path / "sweep"
     code, stdout, err = run_cli(capsys, argv(out, fmu_dir, ["controller.mode=0:1:2", "controller.enabled=0:1:2"],
                                              ["experiment.stop_time=1"], "--controller-fmu", foreign["pd"],
-                                             "--no-plots"))
+                                             "--no-plots", "--no-early-stop"))
     assert code == 0, err
     rows = rows_of(out)
     assert [(r["controller.mode"], r["controller.enabled"]) for _, r in sorted(rows.items())] == \
@@ -324,7 +326,8 @@ def test_dask_sweep_of_a_foreign_controller_gives_the_local_table(pd_map, fmu_di
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
                                   dashboard_address=None, silence_logs=logging.ERROR) as cluster:
         code, stdout, err = run_cli(capsys, argv(out, fmu_dir, PD_GRID, PD_SETS, "--controller-fmu", foreign["pd"],
-                                                 "--no-plots", "--scheduler", cluster.scheduler_address, workers=0))
+                                                 "--no-plots", "--no-early-stop", "--scheduler",
+                                                 cluster.scheduler_address, workers=0))
     assert code == 0, err
     rows = rows_of(out)
     assert all(r["status"] == "done" for r in rows.values())
@@ -356,7 +359,8 @@ def test_a_crashing_native_fmu_costs_its_cells_not_the_sweep(fmu_dir, foreign, t
     others complete, and are the healthy PD's loop (the crash FMU is the C PD plus the fault)."""
     out = tmp_path / "sweep"
     code, stdout, err = run_cli(capsys, argv(out, fmu_dir, ["controller.crash_time=0.25:1.75:4"],
-                                             ["experiment.stop_time=1"], "--controller-fmu", foreign["crash"]))
+                                             ["experiment.stop_time=1"], "--controller-fmu", foreign["crash"],
+                                             "--no-early-stop"))
     assert code == 0, err
     assert stdout.startswith("4 cells: 2 converged, 2 failed; ")
     assert (out / "map.png").read_bytes()[:8] == PNG

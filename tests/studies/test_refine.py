@@ -199,14 +199,18 @@ def test_refined_sweep_against_brute_force(refined, brute_rows):
     assert sorted(ref.known) == sorted(ran)
 
 
-def test_plain_sweep_keeps_its_columns_and_meta(brute_rows, tmp_path, fmu_dir):
-    """Without refine a sweep writes what it always wrote: no new column, no new key, every cell run."""
+@pytest.mark.parametrize("early", [True, False], ids=["early", "no-early-stop"])
+def test_plain_sweep_keeps_its_columns_and_meta(brute_rows, tmp_path, fmu_dir, early):
+    """Without refine a sweep writes what it always wrote: no new column, no new key, every cell run
+    (with early decisions, the default, only their two columns: decided_by and budget)."""
     assert all("cell" not in r and "inferred_from" not in r and r["status"] == "done" for r in brute_rows.values())
     out = tmp_path / "plain"
-    api_sweep(out, fmu_dir, None, workers=1)
-    assert "refine" not in json.loads((out / sweep.SWEEP_META).read_text())
+    api_sweep(out, fmu_dir, None, workers=1, early_stop=early)
+    meta = json.loads((out / sweep.SWEEP_META).read_text())
+    assert "refine" not in meta and ("early_stop" in meta["stop_rule"]) == early
     header = (out / sweep.SWEEP_CSV).read_text().splitlines()[0]
-    assert header == ",".join(["id", "controller.Ts", "controller.lambda"] + list(sweep.RESULT_FIELDS))
+    assert header == ",".join(["id", "controller.Ts", "controller.lambda"] + list(sweep.RESULT_FIELDS)
+                              + (list(sweep.EARLY_FIELDS) if early else []))
 
 
 def test_interrupted_refined_sweep_resumes_to_the_same_map(refined, tmp_path, fmu_dir, monkeypatch):

@@ -34,6 +34,7 @@ from scara_cosim.system import scenario
 PNG = b"\x89PNG\r\n\x1a\n"
 RESULT_COLUMNS = ["outcome", "max_abs_e_tail", "max_abs_s_tail", "t_diverged", "wall_time_s",
                   "stop_time", "status", "attempts", "error"]
+EARLY_COLUMNS = ["decided_by", "budget"]         # with early decisions (the default)
 # what must be identical between two computations of the same cell (wall time and attempts may differ)
 SAME = ("outcome", "max_abs_e_tail", "max_abs_s_tail", "t_diverged", "stop_time", "status")
 
@@ -149,9 +150,14 @@ def reference_b(tmp_path_factory, fmu_dir):
 
 # -- (1) every cell is the single run --------------------------------------------------------
 
-def test_4x4_grid_equals_16_single_runs(tmp_path, fmu_dir, capsys):
+@pytest.mark.parametrize("early", [True, False], ids=["early", "no-early-stop"])
+def test_4x4_grid_equals_16_single_runs(tmp_path, fmu_dir, capsys, early):
+    """Every cell is the single run of its values and stop time: with early decisions (the default)
+    ``run --early-stop`` of the cell's budget, ending where the cell ended; with --no-early-stop the
+    whole run, as every sweep was before early decisions."""
     out = tmp_path / "sweep"
-    code, stdout, stderr = run_cli(capsys, argv(out, fmu_dir, GRID_A, (), SETS_A))
+    code, stdout, stderr = run_cli(capsys, argv(out, fmu_dir, GRID_A, (), SETS_A,
+                                                *([] if early else ["--no-early-stop"])))
     assert code == 0, stderr
     assert stdout.startswith("16 cells: ") and f"results in {out}/ (sweep.csv, map.png)" in stdout
     rows = parsed(out / sweep.SWEEP_CSV)
@@ -159,21 +165,30 @@ def test_4x4_grid_equals_16_single_runs(tmp_path, fmu_dir, capsys):
     assert sorted(r["id"] for r in grid.make_cells([grid.parse_grid(g) for g in GRID_A])) == list(range(16))
     outcomes = {r["outcome"] for r in rows.values()}
     assert "converged" in outcomes and "diverged" in outcomes, outcomes      # not a uniform grid
+    assert header(out / sweep.SWEEP_CSV)[3:] == RESULT_COLUMNS + (EARLY_COLUMNS if early else [])
     for i, row in sorted(rows.items()):
         ts, lam = row["controller.Ts"], row["controller.lambda"]
-        stop = row["stop_time"]           # whole samples, at least the scenario's (adaptive: longer near a limit)
+        # the cell's stop time: whole samples, at least the scenario's (adaptive: longer near a limit)
+        stop = row["budget"] if early else row["stop_time"]
         assert stop >= math.ceil(2.0 / ts - 1e-9) * ts and abs(stop / ts - round(stop / ts)) < 1e-9
         single = tmp_path / f"run{i}"
         code, _, err = run_cli(capsys, ["run", "--set", f"controller.Ts={ts!r}", "--set", f"controller.lambda={lam!r}",
                                         "--set", f"experiment.stop_time={stop!r}",
                                         *sum((["--set", s] for s in setups.overrides("continuous")), []),
-                                        "--fmus", fmu_dir, "--out", single, "--no-plots", "--quiet"])
+                                        "--fmus", fmu_dir, "--out", single, "--no-plots", "--quiet",
+                                        *(["--early-stop"] if early else [])])
         assert code == 0, err
         s = json.loads((single / "summary.json").read_text())
         assert s["stop_time"] == stop
         assert (row["outcome"], row["max_abs_e_tail"], row["max_abs_s_tail"], row["t_diverged"]) == \
             (s["outcome"], s["max_abs_e_tail"], s["max_abs_s_tail"], s["t_diverged"]), (i, ts, lam)
         assert row["status"] == "done" and row["attempts"] == 1 and row["error"] is None
+        if early:           # when and why the cell stopped: where the single run stopped, and why
+            assert row["stop_time"] == s["t_end"] <= stop
+            assert row["decided_by"] == s["early_stop"]["decided_by"]
+            assert (s["stop_reason"] == "decided") == (row["decided_by"] not in ("bound", "tail"))
+        else:
+            assert "early_stop" not in s
 
 
 def test_no_reuse_reinstantiates_and_gives_the_same_cells(tmp_path, fmu_dir, capsys, monkeypatch):
@@ -242,7 +257,8 @@ def test_thesis_boundary_matches_the_euler_limit(boundary_sweep):
     assert "chattering" in outcome
     for r in rows.values():
         if r["outcome"] == "diverged" and r["t_diverged"] is not None:
-            assert 0 < r["t_diverged"] < r["stop_time"]
+            assert 0 < r["t_diverged"] < r["budget"] and r["stop_time"] == r["t_diverged"]   # stopped there
+            assert r["decided_by"] == "bound"
         else:
             assert r["t_diverged"] is None
 
@@ -541,11 +557,15 @@ def test_sweep_csv_columns_and_log_grid(reference_b):
         assert (r["t_diverged"] is not None) <= (r["outcome"] == "diverged")
 
 
-def test_csv_header_json_and_map_of_a_2d_sweep(tmp_path, fmu_dir, capsys):
+@pytest.mark.parametrize("early", [True, False], ids=["early", "no-early-stop"])
+def test_csv_header_json_and_map_of_a_2d_sweep(tmp_path, fmu_dir, capsys, early):
     out = tmp_path / "sweep"
-    assert run_cli(capsys, argv(out, fmu_dir, GRID_A, (), SETS_A, "--setup", "delayed"))[0] == 0
-    assert header(out / sweep.SWEEP_CSV) == ["id", "controller.Ts", "controller.lambda"] + RESULT_COLUMNS
+    assert run_cli(capsys, argv(out, fmu_dir, GRID_A, (), SETS_A, "--setup", "delayed",
+                                *([] if early else ["--no-early-stop"])))[0] == 0
+    assert header(out / sweep.SWEEP_CSV) == ["id", "controller.Ts", "controller.lambda"] + RESULT_COLUMNS + (
+        EARLY_COLUMNS if early else [])
     meta = json.loads((out / sweep.SWEEP_META).read_text())
+    assert ("early_stop" in meta["stop_rule"]) == early
     assert meta["setup"] == "delayed" and [g["name"] for g in meta["grid"]] == ["controller.Ts", "controller.lambda"]
     assert meta["scenario"]["controller"]["computation_delay"] is True
     png = (out / "map.png").read_bytes()

@@ -59,7 +59,8 @@ class Result:
 
     @property
     def complete(self) -> bool:
-        """True when the run reached stop_time or stopped at a divergence bound."""
+        """True when the run reached stop_time, stopped at a divergence bound, or had its outcome decided
+        early (``early_stop``)."""
         return bool(self.summary["complete"])
 
     def __repr__(self) -> str:
@@ -80,6 +81,9 @@ class Result:
                     f"max|tau| = {s['max_abs_tau']:.3g} N.m")
         if s.get("t_diverged") is not None:
             text += f"; diverged at t = {s['t_diverged']:.4g} s"
+        early = s.get("early_stop") or {}
+        if s.get("stop_reason") == "decided":
+            text += f"; decided at t = {s['t_end']:.4g} s of {s['stop_time']:.4g} ({early.get('why')})"
         rtf = s.get("real_time_factor")
         text += f"  ({s['wall_time_s']:.2f} s wall" + (f", {rtf:.0f}x real time)" if rtf else ")")
         return text

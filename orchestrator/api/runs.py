@@ -103,7 +103,7 @@ def simulate(scenario: ScenarioLike = None, *, overrides: Overrides = None, out:
              engine: str = "fmpy", progress: bool = False, fmus: Optional[PathLike] = None,
              plots: bool = False, echo: Optional[Echo] = None, adaptive_stop: bool = False,
              max_stop_time: Optional[float] = None, controller_fmu: Optional[PathLike] = None,
-             plant_fmu: Optional[PathLike] = None) -> Result:
+             plant_fmu: Optional[PathLike] = None, early_stop: Union[bool, float] = False) -> Result:
     """Co-simulate one scenario (what ``scara-cosim run`` does) and return its ``Result``.
 
     scenario   a shipped name, a .toml path, a Scenario, or None (thesis-fig13), with ``overrides``
@@ -127,7 +127,10 @@ def simulate(scenario: ScenarioLike = None, *, overrides: Overrides = None, out:
                longer): the sweep's rule (studies/adaptive_stop.py).  The run is the scenario with
                that experiment.stop_time (scenario.toml, ``Result.scenario``); summary.json's
                ``adaptive_stop`` records the rule, the scenario's and the used stop time [s];
-    controller_fmu, plant_fmu  an FMU of another tool in that role (as ``load_scenario``).
+    controller_fmu, plant_fmu  an FMU of another tool in that role (as ``load_scenario``);
+    early_stop the run ends as soon as its outcome is decided (the sweep's early decisions,
+               cosim/decide.py): ``stop_reason`` "decided", and summary.json's ``early_stop`` says by
+               which rule (``decided_by``) and when (``t_decided`` [s]).
 
     Raises ScenarioError for bad input (nothing written), SimulationError when an FMU call failed
     (its ``result`` holds what ran; the folder has result.partial.csv); Ctrl-C (KeyboardInterrupt)
@@ -146,7 +149,7 @@ def simulate(scenario: ScenarioLike = None, *, overrides: Overrides = None, out:
         raise ScenarioError(f"fmus={os.fspath(fmus)!r}: the SSP package {sc.source} brings its own FMUs")
     summary = engines.simulate(sc, folder, engine, Path(sc.fmu_dir) if sc.fmu_dir else None if fmus is None
                                else Path(fmus), echo=_echo(echo),
-                               progress_bar=progress, quiet=not progress, store=store)
+                               progress_bar=progress, quiet=not progress, store=store, early_stop=early_stop)
     if stop_rule is not None:
         summary["adaptive_stop"] = stop_rule
         if folder is not None:

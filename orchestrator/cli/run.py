@@ -77,6 +77,9 @@ def register(sub) -> None:
     p.add_argument("--max-stop-time", type=float, default=None, metavar="T",
                    help="with --adaptive-stop: the longest stop time [s] (default: 10 x the scenario's "
                         "stop_time or 20000 samples, the longer)")
+    p.add_argument("--early-stop", action="store_true",
+                   help="end the run as soon as its outcome is decided (the sweep's early decisions); "
+                        "summary.json's early_stop says by which rule and when (default: off)")
     p.set_defaults(func=run)
 
 
@@ -89,7 +92,7 @@ def run(args: argparse.Namespace) -> int:
     try:
         res = api.simulate(sc, out=out, engine=args.engine, progress=not args.quiet, fmus=args.fmus,
                            plots=not args.no_plots, echo=echo, adaptive_stop=args.adaptive_stop,
-                           max_stop_time=args.max_stop_time)
+                           max_stop_time=args.max_stop_time, early_stop=args.early_stop)
     except api.SimulationError as exc:
         print(f"scara-cosim run: {exc}", file=sys.stderr)
         print(f"  partial results (not complete) in {out}/", file=sys.stderr)

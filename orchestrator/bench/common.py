@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING, Any, Callable, Dict, List, Sequence
 if TYPE_CHECKING:
     from scara_cosim.engines import Session
 
-ITEMS = ("overhead", "floor", "foreign", "libcosim", "solve_ivp", "growth", "sweep", "startup", "refine")
+ITEMS = ("overhead", "floor", "foreign", "libcosim", "solve_ivp", "growth", "sweep", "startup", "refine", "early")
 TITLES = {
     "overhead": "FMI overhead (co-simulation / direct in-process loop)",
     "floor": "FMI overhead in units of pythonfmu's floor (a trivial FMU's call)",
@@ -27,6 +27,7 @@ TITLES = {
     "sweep": "Sweep throughput (cells per second)",
     "startup": "Start-up (subprocesses, end to end)",
     "refine": "Refined stability maps against brute force",
+    "early": "Maps with early decisions against full-length cells",
 }
 
 

@@ -1,4 +1,4 @@
-"""Benchmarks (``scara-cosim bench``): nine ratios measured in one run, one table.
+"""Benchmarks (``scara-cosim bench``): ten ratios measured in one run, one table.
 
 1. overhead   FMI overhead (items/overhead.py)
 2. floor      that overhead in units of a trivial FMU's call (items/floor.py)
@@ -9,6 +9,7 @@
 7. sweep      sweep throughput (items/sweep.py)
 8. startup    start-up (items/startup.py)
 9. refine     refined maps against brute force (items/refine.py)
+10. early     maps with early decisions against full-length cells (items/early.py)
 
 This module runs them: every item in its own child process (``python -m
 scara_cosim.bench --item NAME``: a fresh interpreter, nothing left over from the
@@ -30,7 +31,7 @@ from pathlib import Path
 from typing import IO, Any, Callable, Dict, List, Optional, Sequence, cast
 
 from scara_cosim.bench.common import ITEMS, TITLES, Config, json_default, say
-from scara_cosim.bench.items import floor, foreign, growth, libcosim, overhead, refine, solve_ivp, startup, sweep
+from scara_cosim.bench.items import early, floor, foreign, growth, libcosim, overhead, refine, solve_ivp, startup, sweep
 from scara_cosim.bench.report import value_text
 from scara_cosim.fmutools import locations
 
@@ -39,7 +40,7 @@ ITEM_FUNCS: Dict[str, Callable[[Config], Dict[str, Any]]] = {
     "libcosim": libcosim.item_libcosim,
     "solve_ivp": solve_ivp.item_solve_ivp,
     "growth": growth.item_growth, "sweep": sweep.item_sweep, "startup": startup.item_startup,
-    "refine": refine.item_refine}
+    "refine": refine.item_refine, "early": early.item_early}
 
 
 def machine() -> Dict[str, Any]:

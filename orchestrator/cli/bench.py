@@ -10,10 +10,10 @@ from scara_cosim.cli.options import add_fmus_argument
 from scara_cosim.errors import UserError
 
 ITEMS = ("overhead", "floor", "foreign", "libcosim", "solve_ivp", "growth", "sweep", "startup",
-         "refine")   # = harness.ITEMS
+         "refine", "early")   # = harness.ITEMS
 
 HELP = """\
-Measure, in one run, nine ratios and print them as one table (then the details):
+Measure, in one run, ten ratios and print them as one table (then the details):
 
   1 overhead   the default scenario co-simulated / the same code in-process (target <= 1.05),
                and where the co-simulation's time goes (FMU calls vs the master's Python)
@@ -29,6 +29,8 @@ Measure, in one run, nine ratios and print them as one table (then the details):
   8 startup    scara-cosim --help and a 1 s run as subprocesses, import-time breakdown
   9 refine     sweep --refine: the three setups' 160 x 160 maps against brute force (cached in the
                user cache, computed once: minutes), cells run, wall; 40 x 40; cells run vs N
+ 10 early      the 40 x 40 map and the refined 160 x 160 map with early decisions and with
+               --no-early-stop, side by side: cells/s, CPU per cell, agreement cell by cell
 
 Contenders are timed side by side, alternating, after a warm-up round; medians
 are reported.  Each item runs in its own child process.  The full run takes a

@@ -119,7 +119,7 @@ def run_cell(base: Dict[str, Dict[str, Any]], cell: Dict[str, Any]) -> Dict[str,
     _test_hold_hook(f"cell-{cell['id']}")
     row: Dict[str, Any] = {"id": cell["id"], **cell["values"]}
     early = cell.get("early_stop") or False          # True, or the stop time whose tail decides
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     try:
         sc = scenario.resolve(cell_data(base, cell["values"]))
         summary = _session().simulate(sc, None, early_stop=early)
@@ -135,6 +135,7 @@ def run_cell(base: Dict[str, Dict[str, Any]], cell: Dict[str, Any]) -> Dict[str,
     except UserError as exc:
         row.update(outcome="", status="failed", error=str(exc)[:300])
     row["wall_time_s"] = time.perf_counter() - t0
+    row["cpu_s"] = time.process_time() - c0          # this worker's CPU time for the cell (not in sweep.csv)
     return row
 
 

@@ -17,6 +17,8 @@ import pytest
 import orch_helpers
 from scara_cosim import cli
 from scara_cosim.bench import common, report
+from scara_cosim.bench.items import early as early_item
+from scara_cosim.cosim import decide
 
 ROOT = orch_helpers.ROOT
 
@@ -165,6 +167,36 @@ def test_refine_item_compares_the_refined_map_with_brute_force(result):
         assert c["disagree"] == len(c["disagreeing"]) and c["disagree_fraction"] == c["disagree"] / c["cells"]
         assert 0 <= c["agreement_cosimulated"] <= 1 and 0 <= c["agreement_all"] <= 1
     assert [g["n"] for g in d["growth"]] == [8, 16] and all(0 < g["ran"] <= g["cells"] for g in d["growth"])
+
+
+def test_early_item_runs_each_map_both_ways_and_compares_every_cell(result):
+    it = _item(result, "early")
+    d = it["data"]
+    for key, n in (("brute", 6), ("refined", 12)):        # --quick: a 6 x 6 map, a 12 x 12 map refined
+        p = d[key]
+        a = p["agreement"]
+        assert a["cells"] == n * n == p["early"]["cells"] == p["full"]["cells"]
+        assert a["agree"] == a["cells"] - len(a["disagreeing"]) and a["fraction"] == a["agree"] / a["cells"]
+        # every co-simulated early cell says what ended it; a cell never ends after its budget
+        assert sum(p["decided_by"].values()) == p["early"]["ran"]
+        assert set(p["decided_by"]) <= {"tail", "bound", *decide.REASONS}
+        assert _number(p["early"]["cells_per_s"]) and _number(p["full"]["cells_per_s"])
+    assert d["brute"]["early"]["ran"] == d["brute"]["full"]["ran"] == 36       # brute force: every cell both ways
+    assert d["worst_agreement"] == min(d["brute"]["agreement"]["fraction"], d["refined"]["agreement"]["fraction"])
+    assert it["headline"]["met"] is None                  # --quick: no verdict on the targets
+
+
+def test_early_agreement_lists_every_disagreeing_cell():
+    full = {i: {"status": "done", "outcome": o, "controller.Ts": 0.01 * (i + 1), "controller.lambda": 5.0}
+            for i, o in enumerate(["converged", "chattering", "diverged", "converged"])}
+    early = {i: dict(r) for i, r in full.items()}
+    early[1].update(outcome="converged", decided_by="smooth", stop_time=1.5, budget=20.0)
+    early[3].update(status="failed", outcome="")
+    a = early_item.agreement(early, full)
+    assert (a["cells"], a["agree"], a["fraction"]) == (4, 2, 0.5)
+    assert [(m["id"], m["full"], m["early"], m["decided_by"]) for m in a["disagreeing"]] == [
+        (1, "chattering", "converged", "smooth"), (3, "converged", "failed", None)]
+    assert early_item.agreement(full, full)["disagreeing"] == []
 
 
 def test_startup_timed(result):

@@ -136,7 +136,8 @@ class Session:
         """Co-simulate one system; write the result folder (None: nothing); return the summary.
         ``early_stop``: the run ends once its outcome is decided (cosim/decide.py; runner.simulate)."""
         from scara_cosim.cosim import runner
-        system = sc if prepared else self.prepare(sc)
+        from scara_cosim.system.model import System
+        system = sc if prepared and isinstance(sc, System) else self.prepare(sc)
         return runner.simulate(system, folder, self._open(system), progress_bar=progress_bar, store=store,
                                early_stop=early_stop)
 

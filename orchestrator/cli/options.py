@@ -18,6 +18,13 @@ def add_set_argument(p: argparse.ArgumentParser, help: str) -> None:
     p.add_argument("--set", dest="sets", action="append", default=[], metavar="SECTION.KEY=VALUE", help=help)
 
 
+def add_role_argument(p: argparse.ArgumentParser) -> None:
+    """The repeatable --role ROLE=COMPONENT option of SSP packages (``args.roles``)."""
+    p.add_argument("--role", dest="roles", action="append", default=[], metavar="ROLE=COMPONENT",
+                   help="an SSP package's component in a role: controller=NAME or plant=NAME (repeatable; "
+                        "also [roles] in system.toml)")
+
+
 def add_export_arguments(p: argparse.ArgumentParser, set_help: str, out_metavar: str, out_help: str,
                          out_default: Optional[Path] = None) -> None:
     """The options of the commands that write one scenario as a file for other tools (export-ssp,
@@ -33,7 +40,8 @@ def add_export_arguments(p: argparse.ArgumentParser, set_help: str, out_metavar:
 def add_foreign_arguments(p: argparse.ArgumentParser) -> None:
     """--controller-fmu PATH and --plant-fmu PATH: an FMU of another tool in that role."""
     p.add_argument("--controller-fmu", type=Path, metavar="PATH", default=None,
-                   help="a controller FMU of another tool in place of DsmcController.fmu (FMI 2.0 or 3.0 "
-                        "Co-Simulation; its parameters are checked against its model description)")
+                   help="a controller FMU of another tool in place of DsmcController.fmu (FMI 1.0, 2.0 or "
+                        "3.0 Co-Simulation; its parameters are checked against its model description)")
     p.add_argument("--plant-fmu", type=Path, metavar="PATH", default=None,
-                   help="a plant FMU of another tool in place of ScaraPlant.fmu (FMI 2.0 or 3.0 Co-Simulation)")
+                   help="a plant FMU of another tool in place of ScaraPlant.fmu (FMI 1.0, 2.0 or 3.0 "
+                        "Co-Simulation)")

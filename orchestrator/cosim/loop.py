@@ -6,12 +6,15 @@ than the FMUs spend computing (an FMI call into a pythonfmu FMU costs about 1 us
 turned into straight-line code: for each point of the period, in order, the raw FMI calls it makes, with
 their value references, buffers and times bound as local variables; a run of points that do the same
 (the plant's substeps) becomes an inner loop.  Every status is checked: a status above warning ends the
-run through ``fail(component, call, status, time)``.
+run through ``fail(component, call, status, time)``.  The outputs of a component that is not one of our
+models are checked to be finite numbers as they are read, before any input is set from them
+(``not_finite(component, call, time)``); ours refuse to compute a value that is not.
 
 Buffers: one row of doubles holds every column of the result table; each component's Real outputs are
 read straight into its slice of the row, and an input set from outputs that lie side by side in the
 same order is set from that slice (no copy); otherwise the values are gathered into a small array,
-through the link's transform where it has one.  The reference and error columns (a tracking outcome)
+through the link's transform where it has one (an Integer, Enumeration or Boolean value through its link's
+mapping table).  The reference and error columns (a tracking outcome)
 are computed into the row before it is recorded.
 
 Times come from indices, each component's from its own grid: (k N_i + j) h_i (a delay point:
@@ -23,6 +26,7 @@ from __future__ import annotations
 import ctypes
 from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
 
+from scara_cosim.cosim import typed
 from scara_cosim.cosim.plan import Plan, Point
 from scara_cosim.system.model import System
 
@@ -41,14 +45,28 @@ def _fail(index: int, call: str, status: int, time: float) -> None:
     raise CallFailed(index, call, status, time)
 
 
+class NotFinite(Exception):
+    """Component ``index``'s call ``call`` returned an output that is not a finite number at ``time`` [s]."""
+
+    def __init__(self, index: int, call: str, time: float):
+        super().__init__(f"{call} returned a value that is not a finite number")
+        self.index, self.call, self.time = index, call, time
+
+
+def _not_finite(index: int, call: str, time: float) -> None:
+    raise NotFinite(index, call, time)
+
+
 class Calls:
     """One component's calls as the loop makes them: the instance handle and its raw get, set and step
     functions, the FMI version's argument forms (``fmi3``), and the names its errors give the calls."""
 
     def __init__(self, handle: Any, get: Callable, set_: Callable, step: Callable, fmi3: bool = False,
-                 flags: Tuple = (), names: Tuple[str, str, str] = ("fmi2GetReal", "fmi2SetReal", "fmi2DoStep")):
+                 flags: Tuple = (), names: Tuple[str, str, str] = ("fmi2GetReal", "fmi2SetReal", "fmi2DoStep"),
+                 typed: Optional[Callable[[str], Tuple[Callable, Callable]]] = None):
         self.handle, self.get, self.set, self.step, self.fmi3, self.flags = handle, get, set_, step, fmi3, flags
         self.names = names
+        self.typed = typed        # family (cosim/typed.py) -> its (get, set) in the raw calls' form
 
 
 class Layout:
@@ -64,12 +82,13 @@ class Layout:
                 pos[(col.component or "", col.variable or "")] = col_i
         for i, c in enumerate(system.components):
             names = c.output_names()
-            cols = [pos.get((c.name, n)) for n in names]
+            found = [pos.get((c.name, n)) for n in names]
             if not names:
                 continue
-            if None in cols or cols != list(range(cols[0], cols[0] + len(cols))):     # type: ignore[operator]
+            cols = [x for x in found if x is not None]
+            if len(cols) != len(found) or cols != list(range(cols[0], cols[0] + len(cols))):
                 raise ValueError(f"the columns of {c.name}'s outputs must lie side by side in its order")
-            self.outputs[i] = (int(cols[0]), names)       # type: ignore[arg-type]
+            self.outputs[i] = (cols[0], names)
         self.pos = pos
         self.index = index
         self.computed = [(i, col) for i, col in enumerate(system.columns) if col.kind in ("reference", "error")]
@@ -84,14 +103,14 @@ def _computed(w: "_Writer", system: System, layout: "Layout", t: str, depth: int
         ref = system.outcome.references[q]
         if ref.source is not None:
             src = layout.pos[(ref.source.component, ref.source.variable)]
-            w.value(f"RA{col_i}", lambda sy, q=q: sy.outcome.references[q].source.factor, system)
-            w.value(f"RO{col_i}", lambda sy, q=q: sy.outcome.references[q].source.offset, system)
+            w.value(f"RA{col_i}", _getter("ref.source.factor", q), system)
+            w.value(f"RO{col_i}", _getter("ref.source.offset", q), system)
             w.line(depth, f"ROW[{col_i}] = RA{col_i} * ROW[{src}] + RO{col_i}")
             continue
-        w.value(f"W{col_i}", lambda sy, q=q: sy.outcome.references[q].omega, system)
+        w.value(f"W{col_i}", _getter("ref.omega", q), system)
         w.line(depth, f"_c = cos(W{col_i} * {t})")
-        w.value(f"RO{col_i}", lambda sy, q=q: sy.outcome.references[q].offset, system)
-        w.value(f"RA{col_i}", lambda sy, q=q: sy.outcome.references[q].amp, system)
+        w.value(f"RO{col_i}", _getter("ref.offset", q), system)
+        w.value(f"RA{col_i}", _getter("ref.amp", q), system)
         w.line(depth, f"ROW[{col_i}] = RO{col_i} - RA{col_i} * _c")
     for col_i, col in layout.computed:
         if col.kind != "error":
@@ -100,16 +119,16 @@ def _computed(w: "_Writer", system: System, layout: "Layout", t: str, depth: int
         sig = system.outcome.tracked[q]
         src = layout.pos[(sig.component, sig.variable)]
         ref_col = next(ci for ci, c in layout.computed if c.kind == "reference" and c.index == q)
-        w.value(f"EA{col_i}", lambda sy, q=q: sy.outcome.tracked[q].factor, system)
-        w.value(f"EB{col_i}", lambda sy, q=q: sy.outcome.tracked[q].offset, system)
+        w.value(f"EA{col_i}", _getter("tracked.factor", q), system)
+        w.value(f"EB{col_i}", _getter("tracked.offset", q), system)
         w.line(depth, f"ROW[{col_i}] = EA{col_i} * ROW[{src}] + EB{col_i} - ROW[{ref_col}]")
 
 
 def _compiled(source: str, name: str) -> Any:
     fn = _CACHE.get(source)
     if fn is None:
-        from math import cos
-        scope: Dict[str, Any] = {"cos": cos}
+        from math import cos, isfinite
+        scope: Dict[str, Any] = {"cos": cos, "isfinite": isfinite}
         exec(compile(source, f"<{name}>", "exec"), scope)
         fn = scope[source.split("(", 1)[0].split()[-1]]
         _CACHE[source] = fn
@@ -147,12 +166,35 @@ def _expr(p: Point, i: int, N: Sequence[int], system_j: Dict[int, str], row_expr
     return row_expr
 
 
+Getter = Callable[[System], Any]
+
+
+def _getter(kind: str, q: int) -> Getter:
+    """How a run's value is read from its system: ``kind`` of the component, link, reference or tracked signal ``q``."""
+    def get(sy: System) -> Any:
+        if kind == "step":
+            return sy.period / sy.components[q].steps
+        if kind == "delay":
+            return sy.components[q].delay
+        if kind in ("factor", "offset"):
+            return getattr(sy.links[q], kind)
+        if kind == "table":
+            return dict(sy.links[q].table)
+        if kind in ("ref.offset", "ref.amp", "ref.omega"):
+            return getattr(sy.outcome.references[q], kind[4:])
+        if kind in ("ref.source.factor", "ref.source.offset"):
+            return getattr(sy.outcome.references[q].source, kind[11:])
+        return getattr(sy.outcome.tracked[q], kind[8:])       # "tracked.factor", "tracked.offset"
+    return get
+
+
 class _Writer:
     def __init__(self) -> None:
         self.lines: List[str] = []
         self.binds: Dict[str, Any] = {}
-        self.values: List[Tuple[str, Callable[[System], Any]]] = []
+        self.values: List[Tuple[str, Getter]] = []
         self._sets: Dict[Tuple, str] = {}
+        self._tsets: Dict[Tuple, str] = {}
 
     def line(self, depth: int, text: str) -> None:
         self.lines.append("    " * depth + text)
@@ -161,7 +203,7 @@ class _Writer:
         self.binds[name] = value
         return name
 
-    def value(self, name: str, get: Callable[[System], Any], system: System) -> str:
+    def value(self, name: str, get: "Getter", system: System) -> str:
         """A binding that is one of the system's values (a step, a link's factor): read again every run."""
         self.binds[name] = get(system)
         self.values.append((name, get))
@@ -169,11 +211,14 @@ class _Writer:
 
 
 def build(system: System, plan: Plan, calls: Sequence[Calls], layout: Layout, row: Any,
-          vr_out: Sequence[Any], vr_in: Callable[[int, str], int]) -> Tuple[Callable, Dict[str, Any], List[Tuple]]:
+          vr_out: Sequence[Any], vr_in: Callable[[int, str], int], reads: Optional[typed.Reads] = None
+          ) -> Tuple[Callable, Dict[str, Any], List[Tuple]]:
     """(loop function, its bindings, the bindings that are the system's values) for ``system`` on these
     instances; ``loop(B, n, P, push, progress, every, interrupted)`` runs n periods and returns None, or the
     time [s] at which ``push`` asked to stop.  A later system of the same shape (``plan.key``, the same
-    columns) runs the same function with ``rebind``."""
+    columns) runs the same function with ``rebind``.  ``reads``: the components' outputs that are not Real
+    values (cosim/typed.py), read after their Real outputs; the inputs of such families are set from them
+    (a system of Real values only has none: its code is what it has always been)."""
     w = _Writer()
     comps = system.components
     N = [c.steps for c in comps]
@@ -185,8 +230,8 @@ def build(system: System, plan: Plan, calls: Sequence[Calls], layout: Layout, ro
         w.bind(f"S{i}", c.set)
         w.bind(f"D{i}", c.step)
         w.bind(f"N{i}", N[i])
-        w.value(f"H{i}", lambda sy, i=i: sy.period / sy.components[i].steps, system)
-        w.value(f"DL{i}", lambda sy, i=i: sy.components[i].delay, system)
+        w.value(f"H{i}", _getter("step", i), system)
+        w.value(f"DL{i}", _getter("delay", i), system)
         if i in layout.outputs:
             off, names = layout.outputs[i]
             w.bind(f"VRO{i}", vr_out[i])
@@ -197,13 +242,74 @@ def build(system: System, plan: Plan, calls: Sequence[Calls], layout: Layout, ro
                 w.bind(f"{name}{i}", flag)
     w.bind("ROW", row)
     w.bind("fail", _fail)
+    w.bind("not_finite", _not_finite)
+    groups = reads.groups if reads is not None else {}
+    for i, gs in groups.items():
+        for gi, g in enumerate(gs):
+            w.bind(f"GT{i}_{gi}", _typed_call(calls[i], g.family, 0))
+            w.bind(f"VT{i}_{gi}", g.vrs)
+            w.bind(f"NT{i}_{gi}", len(g.names))
+            w.bind(f"BT{i}_{gi}", g.buf)
 
     def call_get(i: int, t: str, depth: int) -> None:
-        if i not in layout.outputs:
-            return
-        extra = f", NO{i}" if calls[i].fmi3 else ""
-        w.line(depth, f"if (st := G{i}(C{i}, VRO{i}, NO{i}, BO{i}{extra})) > 1:")
-        w.line(depth + 1, f"fail({i}, {calls[i].names[0]!r}, st, {t})")
+        if i in layout.outputs:
+            extra = f", NO{i}" if calls[i].fmi3 else ""
+            w.line(depth, f"if (st := G{i}(C{i}, VRO{i}, NO{i}, BO{i}{extra})) > 1:")
+            w.line(depth + 1, f"fail({i}, {calls[i].names[0]!r}, st, {t})")
+            if not comps[i].ours:
+                w.line(depth, f"if not all(map(isfinite, BO{i})):")
+                w.line(depth + 1, f"not_finite({i}, {calls[i].names[0]!r}, {t})")
+        for gi, g in enumerate(groups.get(i, ())):
+            extra = f", NT{i}_{gi}" if calls[i].fmi3 else ""
+            w.line(depth, f"if (st := GT{i}_{gi}(C{i}, VT{i}_{gi}, NT{i}_{gi}, BT{i}_{gi}{extra})) > 1:")
+            w.line(depth + 1, f"fail({i}, {g.get!r}, st, {t})")
+            for q, col in g.columns:
+                w.line(depth, f"ROW[{col}] = BT{i}_{gi}[{q}]")
+
+    def src_expr(src: str, var: str) -> Optional[str]:
+        """The expression of output ``src.var`` as last read: its typed buffer's element, else its column."""
+        at = reads.where.get((src, var)) if reads is not None else None
+        if at is not None:
+            return f"BT{at[0]}_{at[1]}[{at[2]}]"
+        col = layout.pos.get((src, var))
+        return None if col is None else f"ROW[{col}]"
+
+    def dst_family(i: int, var: str) -> str:
+        v = comps[i].info.variables.get(var)
+        return "Real" if reads is None or v is None else typed.family(reads.versions[i], v)
+
+    def call_set_typed(i: int, fam: str, lis: Tuple[int, ...], t: str, depth: int) -> None:
+        """The inputs of family ``fam`` of component i set from their links (as the family takes them)."""
+        key = (i, fam, lis)
+        name = w._tsets.get(key)
+        if name is None:
+            name = w._tsets[key] = f"{len(w._tsets)}"
+            vrs = [vr_in(i, links[li].dst_var) for li in lis]
+            w.bind(f"VTS{name}", (ctypes.c_uint * len(vrs))(*vrs))
+            w.bind(f"NTS{name}", len(vrs))
+            w.bind(f"BTS{name}", (typed.ctype(reads.versions[i], fam) * len(vrs))())   # type: ignore[union-attr]
+            w.bind(f"STS{name}", _typed_call(calls[i], fam, 1))
+        for q, li in enumerate(lis):
+            k = links[li]
+            src = src_expr(k.src, k.src_var)
+            if src is None:
+                raise ValueError(f"link {k}: its source is neither read nor a column of the row")
+            if k.table:            # a mapping table: a value it does not list passes as it is
+                w.value(f"LTM{name}_{q}", _getter("table", li), system)
+                x = f"({src} != 0)" if fam == "Boolean" else src
+                w.line(depth, f"BTS{name}[{q}] = LTM{name}_{q}.get({x}, {x})")
+            elif fam == "Boolean":
+                w.line(depth, f"BTS{name}[{q}] = {src} != 0")
+            elif not k.identity:
+                w.value(f"LTA{name}_{q}", _getter("factor", li), system)
+                w.value(f"LTB{name}_{q}", _getter("offset", li), system)
+                w.line(depth, f"BTS{name}[{q}] = LTA{name}_{q} * {src} + LTB{name}_{q}")
+            else:
+                w.line(depth, f"BTS{name}[{q}] = {src}")
+        extra = f", NTS{name}" if calls[i].fmi3 else ""
+        w.line(depth, f"if (st := STS{name}(C{i}, VTS{name}, NTS{name}, BTS{name}{extra})) > 1:")
+        setter = typed.function(reads.versions[i], "Set", fam)       # type: ignore[union-attr]
+        w.line(depth + 1, f"fail({i}, {setter!r}, st, {t})")
 
     def var(expr: str, depth: int, memo: Dict[str, str]) -> str:
         """A local variable holding ``expr`` in this block (computed once)."""
@@ -221,6 +327,13 @@ def build(system: System, plan: Plan, calls: Sequence[Calls], layout: Layout, ro
         return b
 
     def call_set(i: int, lis: Tuple[int, ...], t: str, depth: int) -> None:
+        fams = [dst_family(i, links[li].dst_var) for li in lis]
+        if any(f not in typed.REAL_FAMILIES for f in fams):
+            for fam in dict.fromkeys(f for f in fams if f not in typed.REAL_FAMILIES):
+                call_set_typed(i, fam, tuple(li for li, f in zip(lis, fams) if f == fam), t, depth)
+            lis = tuple(li for li, f in zip(lis, fams) if f in typed.REAL_FAMILIES)
+            if not lis:
+                return
         key = (i, lis)
         name = w._sets.get(key)
         vrs = [vr_in(i, links[li].dst_var) for li in lis]
@@ -231,27 +344,28 @@ def build(system: System, plan: Plan, calls: Sequence[Calls], layout: Layout, ro
             w._sets[key] = name
             w.bind(f"VS{name}", (ctypes.c_uint * len(vrs))(*vrs))
             w.bind(f"NS{name}", len(vrs))
-            contiguous = (all(links[li].identity for li in lis) and None not in cols
+            known = [x for x in cols if x is not None]
+            contiguous = (all(links[li].identity for li in lis) and len(known) == len(cols)
                           and len({s for s, _ in srcs}) == 1
-                          and cols == list(range(cols[0], cols[0] + len(cols))))        # type: ignore[operator]
+                          and known == list(range(known[0], known[0] + len(known))))
             if contiguous:
                 w.bind(f"BS{name}", (ctypes.c_double * len(vrs)).from_buffer(
-                    row, int(cols[0]) * ctypes.sizeof(ctypes.c_double)))              # type: ignore[arg-type]
+                    row, known[0] * ctypes.sizeof(ctypes.c_double)))
                 w.binds[f"_gather{name}"] = None
             else:
                 w.bind(f"BS{name}", (ctypes.c_double * len(vrs))())
                 gather = []
                 for q, li in enumerate(lis):
-                    col = cols[q]
-                    if col is None:
-                        raise ValueError(f"link {links[li]}: its source is not a column of the row")
                     k = links[li]
+                    src = src_expr(k.src, k.src_var)
+                    if src is None:
+                        raise ValueError(f"link {links[li]}: its source is not a column of the row")
                     if k.identity:
-                        gather.append(f"BS{name}[{q}] = ROW[{col}]")
+                        gather.append(f"BS{name}[{q}] = {src}")
                     else:
-                        w.value(f"LA{name}_{q}", lambda sy, li=li: sy.links[li].factor, system)
-                        w.value(f"LB{name}_{q}", lambda sy, li=li: sy.links[li].offset, system)
-                        gather.append(f"BS{name}[{q}] = LA{name}_{q} * ROW[{col}] + LB{name}_{q}")
+                        w.value(f"LA{name}_{q}", _getter("factor", li), system)
+                        w.value(f"LB{name}_{q}", _getter("offset", li), system)
+                        gather.append(f"BS{name}[{q}] = LA{name}_{q} * {src} + LB{name}_{q}")
                 w.binds[f"_gather{name}"] = gather
         for g in w.binds[f"_gather{name}"] or []:
             w.line(depth, g)
@@ -365,6 +479,13 @@ def build(system: System, plan: Plan, calls: Sequence[Calls], layout: Layout, ro
     binds = {k: v for k, v in w.binds.items() if not k.startswith("_")}
     binds["_source"] = source
     return fn, binds, w.values
+
+
+def _typed_call(c: Calls, fam: str, which: int) -> Callable:
+    """Component ``c``'s get (0) or set (1) function of family ``fam``."""
+    if c.typed is None:
+        raise ValueError(f"this component's calls have no {fam} functions")
+    return c.typed(fam)[which]
 
 
 def rebind(binds: Dict[str, Any], values: List[Tuple[str, Callable[[System], Any]]], system: System) -> None:

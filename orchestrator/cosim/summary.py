@@ -51,8 +51,8 @@ def nonfinite(system: System, info: RunInfo, where: Tuple[float, str, float]) ->
     col = next((c for c in system.columns if c.name == column), None)
     comp = col.component if col is not None and col.component else column
     var = col.variable if col is not None and col.variable else column
-    fmi3 = col is not None and col.component and system.component(col.component).info.fmi_version.startswith("3.")
-    call = "fmi3GetFloat64" if fmi3 else "fmi2GetReal"
+    version = system.component(col.component).info.fmi_version if col is not None and col.component else "2.0"
+    call = "fmi3GetFloat64" if version.startswith("3.") else "fmiGetReal" if version == "1.0" else "fmi2GetReal"
     msg = f"{comp} {call} at t = {t:.6g} s returned {var} = {value!r}: not a finite number"
     return RunInfo(False, "fmu_error", t, msg, info.n_deriv, info.log, comp, call, "not finite")
 
@@ -110,6 +110,9 @@ def summary(system: System, master: Any, sink: results.ResultSink, info: Optiona
     if info is not None and info.stop_reason == "fmu_error" and info.component is not None:
         out["failure"] = {"component": info.component, "call": info.call, "status": info.status, "time": info.t_end}
     out.update(_loop(system, master))
+    more = getattr(system.source, "summary_keys", None)     # what the system was read from says (a package)
+    if more is not None:
+        out.update(more())
     return out
 
 
@@ -140,7 +143,9 @@ def _loop(system: System, master: Any) -> Dict[str, Any]:
         "sample_period": system.period,
         "sample_period_source": system.period_source,
         "connections": {f"{k.dst}.{k.dst_var}": f"{k.src}.{k.src_var}" + (
-            f" * {k.factor:.17g} + {k.offset:.17g}" if not k.identity else "") for k in system.links},
+            f" * {k.factor:.17g} + {k.offset:.17g}" if (k.factor, k.offset) != (1.0, 0.0) else "") + (
+            " mapped " + ", ".join(f"{_value(a)} -> {_value(b)}" for a, b in k.table) if k.table else "")
+            for k in system.links},
         "components": components,
     }
     ctrl = system.by_role("controller")
@@ -152,3 +157,8 @@ def _loop(system: System, master: Any) -> Dict[str, Any]:
         out["sample_semantics"] = ("direct feedthrough: the torque computed from y(t_k) acts from t_k" if feed else
                                    "no direct feedthrough: the torque of y(t_k) acts from t_(k+1)")
     return out
+
+
+def _value(x: Any) -> str:
+    """A mapping table's value as the summary shows it (a Boolean as true or false)."""
+    return str(x).lower() if isinstance(x, bool) else str(x)

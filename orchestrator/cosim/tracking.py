@@ -55,9 +55,9 @@ def outcome(t: np.ndarray, e: np.ndarray, tau: np.ndarray, Ts: float, omega_ref:
     t_tail, t_mid = (1 - classify.TAIL) * t_end, (1 - classify.TAIL / 2) * t_end
     if tail is not None:
         t_tail, t_mid = tail
-    tail, late = t >= t_tail, t >= t_mid
-    first = tail & ~late
-    max_e = _max(e[tail])
+    in_tail, late = t >= t_tail, t >= t_mid
+    first = in_tail & ~late
+    max_e = _max(e[in_tail])
     figures: Dict[str, Any] = {"max_abs_e_tail": max_e, "max_abs_tau": _max(tau),
                                            "torque_sign_changes_tail": 0.0}
     if bound_passed or not (np.isfinite(e).all() and np.isfinite(tau).all()):
@@ -67,8 +67,8 @@ def outcome(t: np.ndarray, e: np.ndarray, tau: np.ndarray, Ts: float, omega_ref:
     if e2 > classify.GROWTH * e1 and e2 > E_FLOOR:
         figures["outcome"] = "diverged"
         return figures
-    d = np.diff(tau[tail], axis=0)
-    dt_late = late[tail][1:]
+    d = np.diff(tau[in_tail], axis=0)
+    dt_late = late[in_tail][1:]
     changes, a1, a2 = 0, 0.0, 0.0
     for j in range(tau.shape[1]):
         sg = np.sign(d[:, j])

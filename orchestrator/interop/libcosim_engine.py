@@ -12,6 +12,10 @@ Two ways to build the libcosim execution of a system (``wiring``):
   transforms as ``ssc:LinearTransformation``) and loaded with ``CosimExecution.from_ssp_file``.  Its OSP
   annotations give each component its step (the plant Ts / plant_substeps, the controller Ts: libcosim's
   decimation), so every rate works;
+* ``"package"`` (a system read from another tool's SSP package, interop/ssp_system.py): that package as
+  libcosim reads it itself (its connections, bindings, steps), the values given on top of it (``--set``,
+  system.toml [values]) as initial values; what libcosim cannot take from us (other links, steps) is
+  refused (``package_refusal``);
 * ``"manual"``: ``add_local_slave``, ``connect_real_variables`` and the ``*_initial_value`` calls.
   libcosimc 0.11 has no per-FMU step size in its C API, so this wiring runs systems whose components all
   step alike, and identity connections only.
@@ -26,10 +30,12 @@ to the same ``results.ResultSink``.  Rows are the fastest components' communicat
 component's columns hold what it output at its last step.  FMU log messages go to libcosim's own log
 (stderr, warnings and above); summary.json's fmu_log is empty.
 
-libcosim 0.11 loads FMI 2.0 FMUs only, aborts the process on Enumeration variables (they are left out of
-the package it runs: they keep their start values), and aborts it (std::terminate) when an FMU returns
-fmi2Fatal from fmi2ExitInitializationMode, i.e. refuses a parameter value: every value is checked with the
-FMUs' own rules before libcosim sees it (a scenario's by scenario.load, an SSP package's by ``check_package``).
+libcosim 0.11 loads FMI 2.0 FMUs only (FMI 1.0 too from a package it reads itself), aborts the process on
+Enumeration variables (they are left out of the package it runs: they keep their start values; a package
+that writes one is refused), applies no mapping transformation (a package with one is refused), and aborts
+it (std::terminate) when an FMU returns fmi2Fatal from fmi2ExitInitializationMode, i.e. refuses a parameter
+value: every value is checked with the FMUs' own rules before libcosim sees it (a scenario's by
+scenario.load, an SSP package's by ``check_package``).
 """
 from __future__ import annotations
 
@@ -47,11 +53,11 @@ from scara_cosim.cosim.master import RunInfo, open_file
 from scara_cosim.errors import UserError
 from scara_cosim.interop import ssp
 from scara_cosim.interop.libcosim_observer import Samples as _Samples, last_error as _last_error
-from scara_cosim.interop.libcosim_package import check_package as check_package
+from scara_cosim.interop.libcosim_package import PACKAGE_FMI, check_package as check_package, package_refusal
 from scara_cosim.system import ours
 from scara_cosim.system.model import System
 
-WIRINGS = ("ssp", "manual")
+WIRINGS = ("ssp", "manual", "package")
 # Plant steps per libcosim call between reads of the observer.  Measured on thesis-fig13
 # (2000 steps): 1 -> +37 % wall time, 8 -> +6 %, 64 and 1024 -> +1 % against one call.
 # The sink sees the rows (and can stop a diverging run) only after the call, and a diverging
@@ -135,18 +141,21 @@ def _variables(execution: Any, index: int) -> Dict[str, int]:
     return {v.name.decode(): int(v.reference) for v in execution.slave_variables(index)}
 
 
-def open_ssp(path: Path, names: Optional[List[str]] = None) -> Execution:
+def open_ssp(path: Path, names: Optional[List[str]] = None, step: Optional[int] = None) -> Execution:
     """A libcosim execution of an SSP package (its parameter values checked first: ``check_package``);
-    ``names``: the components to find (default: plant and controller, and a disturbance if it has one)."""
+    ``names``: the components to find (default: plant and controller, and a disturbance if it has one);
+    ``step``: the base step [ns] for a package that names no osp:FixedStepAlgorithm."""
     _require()
     from libcosimpy.CosimExecution import CosimExecution
 
     path = Path(path)
-    if not path.is_file():
+    if not path.exists():
         raise UserError(f"SSP package {path} does not exist")
-    check_package(path)
+    if path.is_file() and path.suffix.lower() == ".ssp":
+        check_package(path)
     try:
-        execution = CosimExecution.from_ssp_file(str(path))
+        execution = (CosimExecution.from_ssp_file(str(path)) if step is None else
+                     CosimExecution.from_ssp_file(str(path), step_size=int(step)))
     except AssertionError:
         raise UserError(f"libcosim cannot load the SSP package {path}: {_last_error()}") from None
     slaves, variables = {}, {}
@@ -212,6 +221,27 @@ def wire_by_hand(system: System) -> Execution:
                 continue
             if not ok:
                 raise RuntimeError(f"libcosim: cannot set {c.name}.{name} = {value!r}: {_last_error()}")
+    return ex
+
+
+def from_package(system: System) -> Execution:
+    """The libcosim execution of the package a system was read from, with the values given on top of it."""
+    run = system.source
+    why = package_refusal(system)
+    if why:
+        raise UserError(why)
+    ex = open_ssp(Path(run.path), [c.name for c in system.components], run.libcosim_step())
+    execution = ex.execution
+    for comp, values in run.options.values.items():
+        c = system.component(comp)
+        for name, value in values.items():
+            var, i = c.info.variables[name], ex.slaves[comp]
+            vr = ex.variables[comp][name]
+            ok = (execution.real_initial_value(i, vr, float(value)) if var.type == "Real" else
+                  execution.integer_initial_value(i, vr, int(value)) if var.type in ("Integer", "Enumeration") else
+                  execution.boolean_initial_value(i, vr, bool(value)) if var.type == "Boolean" else True)
+            if not ok:
+                raise RuntimeError(f"libcosim: cannot set {comp}.{name} = {value!r}: {_last_error()}")
     return ex
 
 
@@ -363,7 +393,7 @@ def as_run(system: System, echo: Callable[[str], None]) -> System:
              f"communication point; the run is the scenario with experiment.plant_substeps = {M} "
              f"(recorded in scenario.toml)")
     out = as_jacobi(fixed)
-    if out.source is not None and not isinstance(out.source, System):
+    if out.source is not None and hasattr(out.source, "experiment"):         # a Scenario (not a package's run)
         out = dataclasses.replace(out, source=as_jacobi(out.source))
     return out
 
@@ -377,13 +407,26 @@ def enumerations(system: System) -> Dict[str, List[str]]:
 
 def check(system: System) -> None:
     """UserError when libcosim cannot run ``system`` here: no libcosimpy, steps not in whole nanoseconds, an FMU
-    that is not FMI 2.0, an Enumeration parameter set away from its start value (see ``enumerations``)."""
+    that is not FMI 2.0, a column or link of a value that is not Real, an Enumeration parameter set away from its
+    start value (see ``enumerations``)."""
     _require()
     ssp.timing(system)
+    if hasattr(system.source, "libcosim_step"):     # a package, which libcosim reads and wires itself
+        why = package_refusal(system)
+        if why:
+            raise UserError(why)
+        return
     for c in system.components:
         problem = ssp.fmi2_problem(c.info.path, c.info.fmi_version, c.info.model_name, "libcosim 0.11")
         if problem:              # the refusal of LibcosimMaster (ssp.require_fmi2), before anything is opened
             raise UserError(problem)
+    for what, comp, var in ([("column", col.component, col.variable) for col in system.columns
+                              if col.kind == "output"]
+                             + [("link", k.src, k.src_var) for k in system.links]):
+        v = system.component(str(comp)).info.variables.get(str(var))
+        if v is not None and (v.type != "Real" or v.raw not in ("", "Real", "Float64")):
+            raise UserError(f"{comp}.{var} is {v.raw or v.type} (a {what} of the system): the libcosim engine "
+                            f"records and links Real values only; run with --engine fmpy")
     for name, enums in enumerations(system).items():
         c = system.component(name)
         for var in enums:
@@ -404,9 +447,14 @@ class LibcosimMaster:
         if wiring not in WIRINGS:
             raise UserError(f"libcosim wiring {wiring!r} is not one of {', '.join(WIRINGS)}")
         self.files = {c.name: open_file(c) for c in system.components}
+        from_a_package = hasattr(system.source, "libcosim_step")
+        if wiring == "package" and not from_a_package:
+            raise UserError(f"libcosim wiring 'package' runs another tool's SSP package as libcosim reads it: "
+                            f"{system.name} was not read from one (use 'ssp' or 'manual')")
+        self.wiring = "package" if wiring == "ssp" and from_a_package else wiring
         for f in self.files.values():
-            ssp.require_fmi2(f, "libcosim 0.11")
-        self.wiring = wiring
+            if self.wiring != "package" or f.model_description.fmiVersion not in PACKAGE_FMI:
+                ssp.require_fmi2(f, "libcosim 0.11")
         self.echo = echo if echo is not None else (lambda line: print(line, file=sys.stderr))
         set_log_level(log_level)
 
@@ -419,6 +467,8 @@ class LibcosimMaster:
         """The libcosim execution of ``system`` (its SSP package written into ``workdir``)."""
         if self.wiring == "manual":
             return wire_by_hand(system)
+        if self.wiring == "package":
+            return from_package(system)
         package = ssp.export(system, Path(workdir) / f"{system.name}.ssp", omit=enumerations(system))
         return open_ssp(package, [c.name for c in system.components])
 

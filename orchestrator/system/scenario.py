@@ -226,7 +226,9 @@ def resolve(data: Dict[str, Any], source: Optional[str] = None) -> Scenario:
     _check_experiment(sc)
     if sc.disturbance is not None:
         _check_disturbance(sc)
-    sc.wiring = wiring.wire(infos, sc.connections or {}, angles=not (sc.outcome or {}).get("tracked"))
+    given = sc.outcome or {}       # the joint angles judge the outcome unless it names its signals, or none
+    angles = not given.get("tracked") and given.get("rule") != "none"
+    sc.wiring = wiring.wire(infos, sc.connections or {}, angles=angles)
     if sc.connections:             # inputs left open keep their start values: said once
         driven = {(k.dst, k.dst_var) for k in sc.wiring.links}
         for name, info in infos.items():
@@ -281,8 +283,9 @@ def _check_experiment(sc: Scenario) -> None:
         raise UserError(f"experiment.stop_time / controller.Ts * experiment.plant_substeps = {steps:.3g} "
                         f"plant steps is more than {MAX_STEPS:.0e}: make Ts larger or the run shorter")
     if abs(n - round(n)) > 1e-6 * max(1.0, n):
+        near = sorted({float(f"{k * Ts:.12g}") for k in (max(1, math.floor(n)), math.ceil(n))})
         raise UserError(f"experiment.stop_time = {ex['stop_time']!r} is not a whole number of samples "
-                        f"of {what} = {Ts!r} s")
+                        f"of {what} = {Ts!r} s; the nearest that are: {' or '.join(map(repr, near))} s")
 
 
 def whole_samples(stop_time: float, Ts: float) -> float:

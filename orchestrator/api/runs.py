@@ -192,6 +192,17 @@ def _echo(echo: Optional[Echo]) -> Echo:
     return default
 
 
+def check_early_stop(early_stop: Any, seconds: bool) -> None:
+    """ScenarioError (one line) unless ``early_stop`` is True or False (or, with ``seconds``, a time
+    T > 0 [s] whose tail decides)."""
+    if isinstance(early_stop, bool):
+        return
+    if seconds and isinstance(early_stop, (int, float)) and 0 < early_stop < 1e6:
+        return
+    allowed = "True, False or a time T in (0, 1e6) s" if seconds else "True or False"
+    raise ScenarioError(f"early_stop={early_stop!r}: must be {allowed}")
+
+
 def simulate(scenario: ScenarioLike = None, *, overrides: Overrides = None, out: Optional[PathLike] = None,
              engine: str = "fmpy", progress: bool = False, fmus: Optional[PathLike] = None,
              plots: bool = False, echo: Optional[Echo] = None, adaptive_stop: bool = False,
@@ -239,6 +250,7 @@ def simulate(scenario: ScenarioLike = None, *, overrides: Overrides = None, out:
     from scara_cosim import engines
     from scara_cosim.cosim import results
     from scara_cosim.system.model import System
+    check_early_stop(early_stop, seconds=True)
     sc = scenario if isinstance(scenario, System) and overrides is None else load(
         scenario, overrides, controller_fmu=controller_fmu, plant_fmu=plant_fmu)
     if isinstance(sc, System):

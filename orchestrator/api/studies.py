@@ -11,7 +11,7 @@ from pathlib import Path
 from typing import Any, Dict, Iterable, List, Mapping, Optional, Sequence, Tuple, Union, cast
 
 from scara_cosim.api.reports import AnalysisReport, ReproduceRow, ReproduceTable, SweepTable
-from scara_cosim.api.runs import Overrides, PathLike, ScenarioLike, _split, load_scenario
+from scara_cosim.api.runs import Overrides, PathLike, ScenarioLike, _split, check_early_stop, load_scenario
 from scara_cosim.errors import ScenarioError
 
 GridSpec = Union[Mapping[str, Union[Tuple[float, float, int], str]], Sequence[str]]
@@ -176,6 +176,7 @@ def sweep(scenario: Union[str, "os.PathLike[str]", None] = None, *, grid: GridSp
 
     if setup not in setups.NAMES:
         raise ScenarioError(f"setup {setup!r} is not one of {', '.join(setups.NAMES)}")
+    check_early_stop(early_stop, seconds=False)
     sets, values = _split(overrides)
     name = None if scenario is None else os.fspath(scenario)
     given = {"plant_fmu": plant_fmu, "controller_fmu": controller_fmu}

@@ -7,6 +7,8 @@ from pathlib import Path
 
 from scara_cosim.cli.options import add_fmus_argument, add_foreign_arguments, add_role_argument, add_set_argument
 from scara_cosim.cosim import setups
+from scara_cosim.errors import UserError
+from scara_cosim.studies import early_compare
 
 HELP = """\
 Sweep one or two plant/controller parameters over a grid; every cell is a
@@ -35,7 +37,11 @@ decide in); sweep.csv's stop_time is then when it stopped, budget the stop time
 it had, decided_by the rule that ended it (growth, switching, floor, decay,
 smooth; bound: a divergence bound; tail: it ran to its stop time).
 --no-early-stop runs every cell to its stop time (sweep.csv as before, without
-those columns).
+those columns). --compare-full checks the early decisions on this map: it also
+sweeps every cell to its stop time, into DIR/full-length/, and writes
+DIR/agreement.csv, every cell whose early outcome differs from its full-length
+one (id, parameters, both outcomes, decided_by, stop_time, budget), and prints
+the fraction of cells that agree.
 --refine LEVELS (two axes): co-simulate every 2^LEVELS-th point of each axis
 and every cell on the lines through them, then, level by level, only where
 co-simulated outcomes differ; the cells between are inferred (sweep.csv column
@@ -93,6 +99,9 @@ def register(sub) -> None:
                    help="run every cell for the scenario's stop_time (default: longer near stability limits)")
     p.add_argument("--no-early-stop", action="store_true",
                    help="run every cell to its stop time (default: end a cell once its outcome is decided)")
+    p.add_argument("--compare-full", action="store_true",
+                   help="also sweep every cell to its stop time (into DIR/full-length/) and list in "
+                        "DIR/agreement.csv every cell whose early outcome differs")
     p.add_argument("--max-stop-time", type=float, default=None, metavar="T",
                    help="longest adaptive stop time of a cell [s] (default: 10 x the scenario's stop_time "
                         "or 20000 samples, the longer)")
@@ -124,22 +133,29 @@ def run(args: argparse.Namespace) -> int:
         if ssp_system.is_package(args.scenario) and not ssp_system.has_our_models(Path(args.scenario)):
             return _package_sweep(args)
 
+    if args.compare_full and args.no_early_stop:
+        raise UserError("--compare-full compares early decisions with full-length cells: it cannot go with "
+                        "--no-early-stop")
     out = args.out
     if out is None:      # the default folder is named after the base scenario: the request is checked first
         fmus = {k: str(v) for k, v in (("plant_fmu", args.plant_fmu), ("controller_fmu", args.controller_fmu))
                 if v is not None}
         _, base = grid.plan(args.grid, args.log, args.scenario, args.sets, args.setup, args.workers, None, fmus)
         out = Path("results") / f"sweep-{base.name}-{args.setup}"
+    def swept(folder: Path, early: bool):
+        return api.sweep(args.scenario, grid=args.grid, log=args.log, overrides=args.sets, setup=args.setup,
+                         out=folder, resume=args.resume, workers=args.workers, scheduler=args.scheduler,
+                         fmus=args.fmus, progress=not args.quiet, reuse=not args.no_reuse,
+                         adaptive_stop=not args.no_adaptive_stop, max_stop_time=args.max_stop_time,
+                         controller_fmu=args.controller_fmu, plant_fmu=args.plant_fmu,
+                         refine=args.refine, early_stop=early)
     try:
-        table = api.sweep(args.scenario, grid=args.grid, log=args.log, overrides=args.sets, setup=args.setup,
-                          out=out, resume=args.resume, workers=args.workers, scheduler=args.scheduler,
-                          fmus=args.fmus, progress=not args.quiet, reuse=not args.no_reuse,
-                          adaptive_stop=not args.no_adaptive_stop, max_stop_time=args.max_stop_time,
-                          controller_fmu=args.controller_fmu, plant_fmu=args.plant_fmu,
-                          refine=args.refine, early_stop=not args.no_early_stop)
+        table = swept(out, not args.no_early_stop)
+        full = swept(out / early_compare.FULL_DIR, False) if args.compare_full else None
     except KeyboardInterrupt:
-        print(f"scara-cosim sweep: interrupted; every finished cell is in {out}/sweep.csv: "
-              f"complete it with the same command and --resume", file=sys.stderr)
+        print(f"scara-cosim sweep: interrupted; every finished cell is in {out}/sweep.csv"
+              + (f" and {out / early_compare.FULL_DIR}/sweep.csv" if args.compare_full else "")
+              + ": complete it with the same command and --resume", file=sys.stderr)
         return 130
     if not args.no_plots:
         from scara_cosim.studies import sweep_map
@@ -147,4 +163,8 @@ def run(args: argparse.Namespace) -> int:
     ran = "" if args.refine is None else f" ({sum(r.get('cell') == 'ran' for r in table)} co-simulated)"
     print(f"{len(table)} cells{ran}: " + ", ".join(f"{v} {k}" for k, v in sorted(table.counts.items()))
           + f"; results in {out}/ (sweep.csv" + ("" if args.no_plots else ", map.png") + ")")
+    if full is not None:
+        names = [g.split("=", 1)[0].strip() for g in args.grid]
+        result = early_compare.compare({r["id"]: r for r in table}, {r["id"]: r for r in full}, names)
+        print(early_compare.summary_line(result, early_compare.write_report(out, result, names)))
     return 0

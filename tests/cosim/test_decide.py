@@ -261,3 +261,23 @@ def test_a_decided_run_writes_a_complete_result_folder(session, tmp_path):
     assert names == ["result.csv", "scenario.toml", "summary.json", "units.json"]
     header, data = H.read_csv(tmp_path / "run" / "result.csv")
     assert len(data) == s["rows"] and data[-1, 0] == s["t_end"] and math.isclose(data[1, 0], 0.01)
+
+
+def test_an_undecided_run_goes_to_its_stop_time_and_the_tail_decides(session):
+    """1 s at Ts = 0.01 s: 100 samples, too few for a virtual tail of two windows: the rule never
+    decides, the run is the full run (rows bit for bit) and its tail test decides ("tail")."""
+    sc = _thesis(0.01, 5.0, 1.0)
+    full, rows_full, early, rows_early = _both(session, sc)
+    assert np.array_equal(rows_early, rows_full)
+    assert early["stop_reason"] == full["stop_reason"] == "completed" and early["t_end"] == full["t_end"] == 1.0
+    assert early["early_stop"]["decided_by"] == "tail" and "t_decided" not in early["early_stop"]
+    assert (early["outcome"], early["max_abs_s_tail"]) == (full["outcome"], full["max_abs_s_tail"])
+
+
+@pytest.mark.parametrize("bad", ["soon", -1.0, 0, float("nan"), None])
+def test_simulate_early_stop_must_be_a_flag_or_a_positive_time(tmp_path, bad):
+    import scara_cosim
+    with pytest.raises(scara_cosim.ScenarioError) as exc:
+        scara_cosim.simulate(None, out=tmp_path / "run", early_stop=bad)
+    assert str(exc.value) == f"early_stop={bad!r}: must be True, False or a time T in (0, 1e6) s"
+    assert not (tmp_path / "run").exists()

@@ -24,11 +24,12 @@ import pytest
 import sync_helpers as S
 
 import orch_helpers as H
+import scara_cosim
 from scara_cosim import cli
 from scara_cosim.analysis import linear
 from scara_cosim.cosim import setups
 from scara_cosim.fmutools.fmu_files import default_paths
-from scara_cosim.studies import grid, sweep, sweep_map
+from scara_cosim.studies import early_compare, grid, sweep, sweep_map
 from scara_cosim.system import scenario
 
 PNG = b"\x89PNG\r\n\x1a\n"
@@ -189,6 +190,62 @@ def test_4x4_grid_equals_16_single_runs(tmp_path, fmu_dir, capsys, early):
             assert (s["stop_reason"] == "decided") == (row["decided_by"] not in ("bound", "tail"))
         else:
             assert "early_stop" not in s
+
+
+def test_compare_full_lists_every_cell_whose_early_outcome_differs(tmp_path, fmu_dir, capsys):
+    """--compare-full: the map with early decisions in DIR, every cell to its stop time in DIR/full-length
+    (sweep.csv as before early decisions), and agreement.csv, every cell whose outcomes differ, checked
+    here against the two tables read back."""
+    out = tmp_path / "sweep"
+    code, stdout, err = run_cli(capsys, argv(out, fmu_dir, GRID_A, (), SETS_A, "--no-plots", "--compare-full"))
+    assert code == 0, err
+    early, full = parsed(out / sweep.SWEEP_CSV), parsed(out / early_compare.FULL_DIR / sweep.SWEEP_CSV)
+    assert header(out / sweep.SWEEP_CSV)[3:] == RESULT_COLUMNS + EARLY_COLUMNS
+    assert header(out / early_compare.FULL_DIR / sweep.SWEEP_CSV)[3:] == RESULT_COLUMNS
+    assert sorted(early) == sorted(full) == list(range(16))
+    for i, e in early.items():          # one budget both ways; an early cell never runs past it
+        assert e["budget"] == full[i]["stop_time"] and e["stop_time"] <= e["budget"]
+        if e["decided_by"] == "bound":  # the same run to the same bound crossing
+            assert e["t_diverged"] == full[i]["t_diverged"] == e["stop_time"]
+        if e["decided_by"] == "tail":   # undecided: it ran its whole stop time: the full-length cell
+            keys = ("outcome", "max_abs_e_tail", "max_abs_s_tail", "t_diverged")
+            assert [e[k] for k in keys] == [full[i][k] for k in keys]
+            assert e["stop_time"] == pytest.approx(e["budget"], rel=1e-12)
+    differ = [i for i in range(16) if early[i]["outcome"] != full[i]["outcome"]]
+    listed = raw_rows(out / early_compare.REPORT)
+    assert [int(r["id"]) for r in listed] == differ
+    assert all(r["full"] == full[int(r["id"])]["outcome"] and r["early"] == early[int(r["id"])]["outcome"]
+               for r in listed)
+    assert header(out / early_compare.REPORT) == ["id", "controller.Ts", "controller.lambda", "full", "early",
+                                                  "decided_by", "stop_time", "budget", "cell"]
+    assert stdout.splitlines()[-1] == (f"early decisions against full-length cells: {16 - len(differ)}/16 outcomes "
+                                       f"agree ({100 * (16 - len(differ)) / 16:.3f} %); {len(differ)} disagreeing "
+                                       f"cell(s) listed in {out / early_compare.REPORT}")
+
+
+def test_agreement_report_names_each_disagreeing_cell_with_why_it_stopped():
+    full = {i: {"id": i, "status": "done", "outcome": o, "controller.Ts": 0.01 * (i + 1)}
+            for i, o in enumerate(["converged", "chattering", "diverged", "converged"])}
+    early = {i: {**r, "decided_by": "tail", "stop_time": 2.0, "budget": 2.0} for i, r in full.items()}
+    early[1].update(outcome="converged", decided_by="smooth", stop_time=0.75)
+    early[3].update(status="failed", outcome="")
+    del early[2]
+    res = early_compare.compare(early, full, ["controller.Ts"])
+    assert (res["cells"], res["agree"], res["fraction"]) == (4, 1, 0.25)
+    assert early_compare.report_text(res, ["controller.Ts"]).splitlines() == [
+        "id,controller.Ts,full,early,decided_by,stop_time,budget,cell",
+        "1,0.02,chattering,converged,smooth,0.75,2.0,",
+        "2,0.03,diverged,missing,,,,",
+        "3,0.04,converged,failed,tail,2.0,2.0,"]
+    assert early_compare.compare(full, full)["disagreeing"] == [] and early_compare.compare({}, {})["cells"] == 0
+
+
+@pytest.mark.parametrize("bad", ["yes", 1.5, None])
+def test_api_sweep_early_stop_must_be_true_or_false(tmp_path, bad):
+    with pytest.raises(scara_cosim.ScenarioError) as exc:
+        scara_cosim.sweep(grid={"controller.Ts": (0.01, 0.02, 2)}, out=tmp_path / "s", early_stop=bad)
+    assert str(exc.value) == f"early_stop={bad!r}: must be True or False"
+    assert not (tmp_path / "s").exists()
 
 
 def test_no_reuse_reinstantiates_and_gives_the_same_cells(tmp_path, fmu_dir, capsys, monkeypatch):
@@ -509,6 +566,7 @@ BAD = [
     (["--grid", TS, "thesis-fig99"], ["no scenario named 'thesis-fig99'"]),
     (["--grid", TS, "--workers", "-1"], ["--workers -1 must be >= 1"]),
     (["--grid", TS, "--fmus", "{missing}"], ["does not exist"]),
+    (["--grid", TS, "--compare-full", "--no-early-stop"], ["--compare-full", "cannot go with --no-early-stop"]),
 ]
 
 

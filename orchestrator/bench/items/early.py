@@ -14,24 +14,23 @@ figure other users of the machine disturb least), cells per second, and the agre
 cell by cell, every disagreeing cell listed.  Headline: the 40 x 40 map's wall time and cells per second
 with early decisions over without; target <= 13 s, the refined map <= 30 s, agreement >= 99.9 %.
 
-``python -m scara_cosim.bench.items.early [N_BIG]`` writes the agreement report of the three 40 x 40
-setups and the N_BIG x N_BIG thesis map (every cell, both ways) into the benchmark's cache.
+The agreement of any map, cell by cell, with its report: ``sweep ... --compare-full``
+(studies/early_compare.py).
 """
 from __future__ import annotations
 
-import json
 import os
 import tempfile
 import time
 from pathlib import Path
-from typing import Any, Dict, List, Optional, Sequence, Tuple
+from typing import Any, Dict, Optional, Sequence, Tuple
 
 from scara_cosim.bench.common import TITLES, Config, table
 
 TS_RANGE, LAMBDA_RANGE = (0.005, 0.2), (1.0, 60.0)
 QUICK_SETS = ["experiment.stop_time=2"]
 AGREEMENT_TARGET = 0.999
-SETUPS = ("thesis", "continuous", "delayed")
+AXES = ("controller.Ts", "controller.lambda")
 
 
 def grids(n: int) -> Tuple[str, str]:
@@ -62,24 +61,10 @@ def sweep_map(folder: Path, n: int, setup: str, fmus: Tuple[str, str], early: bo
             "loadavg_before": load, "rows": rows, "counts": sw.counts()}
 
 
-def outcome_of(row: Dict[str, Any]) -> str:
-    """A row's outcome, or failed."""
-    return str(row.get("outcome") or "failed") if row.get("status") in ("done", "inferred") else "failed"
-
-
 def agreement(early: Dict[int, Dict[str, Any]], full: Dict[int, Dict[str, Any]]) -> Dict[str, Any]:
-    """Cell by cell: how many outcomes agree, and every cell that does not."""
-    miss = []
-    for cid in sorted(full):
-        e, f = early.get(cid), full[cid]
-        if e is None or outcome_of(e) != outcome_of(f):
-            miss.append({"id": cid, "Ts": f["controller.Ts"], "lambda": f["controller.lambda"],
-                         "full": outcome_of(f), "early": outcome_of(e) if e else "missing",
-                         "decided_by": (e or {}).get("decided_by"), "stop_time": (e or {}).get("stop_time"),
-                         "budget": (e or {}).get("budget"), "cell": (e or {}).get("cell")})
-    n = len(full)
-    return {"cells": n, "agree": n - len(miss), "fraction": (n - len(miss)) / n if n else float("nan"),
-            "disagreeing": miss}
+    """Cell by cell: how many outcomes agree, and every cell that does not (studies/early_compare.py)."""
+    from scara_cosim.studies import early_compare
+    return early_compare.compare(early, full, AXES)
 
 
 def decided_by(rows: Dict[int, Dict[str, Any]]) -> Dict[str, int]:
@@ -99,8 +84,9 @@ def pair(tmp: Path, name: str, n: int, setup: str, fmus: Tuple[str, str], refine
         key = "early" if early else "full"
         runs[key] = sweep_map(tmp / f"{name}-{key}", n, setup, fmus, early, refine, sets)
     agree = agreement(runs["early"]["rows"], runs["full"]["rows"])
-    out = {"command": command(n, setup, refine), "n": n, "setup": setup, "refine": refine, "agreement": agree,
-           "decided_by": decided_by(runs["early"]["rows"]), "order": "early first" if early_first else "full first"}
+    out: Dict[str, Any] = {"command": command(n, setup, refine), "n": n, "setup": setup, "refine": refine,
+                           "agreement": agree, "decided_by": decided_by(runs["early"]["rows"]),
+                           "order": "early first" if early_first else "full first"}
     for key, r in runs.items():
         out[key] = {k: v for k, v in r.items() if k != "rows"}
         out[key]["cells_per_s"] = r["ran"] / r["wall_s"]
@@ -132,8 +118,8 @@ def item_early(cfg: Config) -> Dict[str, Any]:
                    p["agreement"]["cells"],
                    100 * p["agreement"]["fraction"], ", ".join(f"{k} {v}" for k, v in p["decided_by"].items())]
                   for label, p in ((f"{n40} x {n40}", big), (f"{n_ref} x {n_ref} refined", ref))]
-    miss_rows = [[label, d["id"], d["Ts"], d["lambda"], d["full"], d["early"], d["decided_by"], d["stop_time"],
-                  d["budget"], d.get("cell")]
+    miss_rows = [[label, d["id"], d["controller.Ts"], d["controller.lambda"], d["full"], d["early"], d["decided_by"],
+                  d["stop_time"], d["budget"], d.get("cell")]
                  for label, p in ((f"{n40} x {n40}", big), (f"{n_ref} x {n_ref} refined", ref))
                  for d in p["agreement"]["disagreeing"]]
     return {
@@ -161,57 +147,3 @@ def item_early(cfg: Config) -> Dict[str, Any]:
                   "wall times need two free cores; the load average before each run says whether it had them. "
                   "CPU per cell is the steadier figure on a shared machine."],
     }
-
-
-def agreement_report(out: Path, n_big: int = 160, workers: int = 2, progress: bool = True) -> Dict[str, Any]:
-    """The three setups' 40 x 40 maps and the thesis' n_big x n_big map, every cell both ways (into the
-    benchmark's cache, resumed if interrupted): their agreement, every disagreeing cell; ``out`` gets the JSON."""
-    from scara_cosim.fmutools import build
-    from scara_cosim.fmutools.fmu_files import default_paths
-    from scara_cosim.fmutools.locations import cache_dir
-    paths = default_paths(build.ensure_fmus(None, True))
-    fmus = (str(paths["ScaraPlant"]), str(paths["DsmcController"]))
-    folder = cache_dir() / "bench-early"
-    report: Dict[str, Any] = {"maps": []}
-    for setup, n in [(s, 40) for s in SETUPS] + [("thesis", n_big)]:
-        runs = {}
-        for early in (True, False):
-            key = "early" if early else "full"
-            runs[key] = sweep_map(folder / f"{setup}-{n}x{n}-{key}", n, setup, fmus, early, workers=workers,
-                                  resume=True)
-            if progress:
-                print(f"{setup} {n}x{n} {key}: {runs[key]['counts']}, {runs[key]['wall_s']:.0f} s now", flush=True)
-        agree = agreement(runs["early"]["rows"], runs["full"]["rows"])
-        samples = {k: sum((r.get("stop_time") or 0.0) / r["controller.Ts"] for r in v["rows"].values())
-                   for k, v in runs.items()}
-        report["maps"].append({"setup": setup, "n": n, "command": command(n, setup, None), "agreement": agree,
-                               "decided_by": decided_by(runs["early"]["rows"]),
-                               "samples_early": samples["early"],
-                               "samples_full": sum(((r.get("t_diverged") or r["stop_time"]) / r["controller.Ts"])
-                                                   for r in runs["full"]["rows"].values())})
-    cells = sum(m["agreement"]["cells"] for m in report["maps"])
-    agree = sum(m["agreement"]["agree"] for m in report["maps"])
-    report.update(cells=cells, agree=agree, fraction=agree / cells)
-    out.write_text(json.dumps(report, indent=1, sort_keys=True))
-    return report
-
-
-def _main(argv: List[str]) -> int:
-    n_big = int(argv[0]) if argv else 160
-    from scara_cosim.fmutools.locations import cache_dir
-    out = cache_dir() / "bench-early" / f"agreement-{n_big}.json"
-    out.parent.mkdir(parents=True, exist_ok=True)
-    rep = agreement_report(out, n_big)
-    for m in rep["maps"]:
-        a = m["agreement"]
-        print(f"{m['setup']} {m['n']}x{m['n']}: {a['agree']}/{a['cells']} agree ({100 * a['fraction']:.3f} %), "
-              f"samples {m['samples_early']:.3g} / {m['samples_full']:.3g}; decided by {m['decided_by']}")
-        for d in a["disagreeing"]:
-            print("   ", d)
-    print(f"all: {rep['agree']}/{rep['cells']} ({100 * rep['fraction']:.3f} %); report in {out}")
-    return 0
-
-
-if __name__ == "__main__":
-    import sys
-    raise SystemExit(_main(sys.argv[1:]))

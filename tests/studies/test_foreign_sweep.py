@@ -374,3 +374,36 @@ def test_a_crashing_native_fmu_costs_its_cells_not_the_sweep(fmu_dir, foreign, t
             assert row["status"] == "done" and row["attempts"] in (1, 2)   # in flight beside a crash: retried
             assert (row["outcome"], row["max_abs_e_tail"]) == (healthy["outcome"], healthy["max_abs_e_tail"])
     assert [rows[i]["status"] for i in range(4)] == ["failed", "failed", "done", "done"]
+
+
+def test_a_foreign_map_near_its_limit_is_judged_on_its_decided_outcome(fmu_dir, foreign, tmp_path, capsys):
+    """Ts = 0.14 s is just past the sampled C PD's limit (kp1 = 100): it diverges slowly, and its
+    scenario's 2 s show no growth yet (--no-early-stop: converged).  No model of ours describes this
+    loop, so with early decisions (the default) each cell gets 10 x its stop time as its budget and ends
+    once its outcome is decided: the cell is the single run of that budget (diverged, at the same bound
+    crossing), never the fixed stop time's verdict; the converging cell (Ts = 0.01 s) ends long before."""
+    from scara_cosim.cosim import decide
+    from scara_cosim.studies import adaptive_stop
+    grid = ["controller.sample_period=0.01:0.14:2"]
+    sets = PD_SETS + ["controller.kp1=100"]
+    maps = {}
+    for flag in ((), ("--no-early-stop",)):
+        out = tmp_path / ("full" if flag else "early")
+        code, _, err = run_cli(capsys, argv(out, fmu_dir, grid, sets, "--controller-fmu", foreign["pd"], "--no-plots",
+                                            *flag))
+        assert code == 0, err
+        maps[bool(flag)] = rows_of(out)
+    early, full = maps[False], maps[True]
+    assert [full[i]["outcome"] for i in (0, 1)] == ["converged", "converged"]       # what 2 s show
+    assert full[1]["stop_time"] == pytest.approx(2.1)                             # 15 samples of 0.14 s
+    near = early[1]
+    assert near["budget"] == pytest.approx(adaptive_stop.CAP * full[1]["stop_time"])
+    assert near["outcome"] == "diverged" and near["decided_by"] == "bound"
+    assert 2.1 < near["stop_time"] == near["t_diverged"] < near["budget"]
+    long = single(fmu_dir, {"controller.sample_period_parameter": "Ts", "controller.sample_period": 0.14,
+                            "controller.kp1": 100.0, "experiment.stop_time": near["budget"]},
+                  controller_fmu=foreign["pd"])
+    assert (long["outcome"], long["t_diverged"]) == (near["outcome"], near["t_diverged"])
+    far = early[0]
+    assert far["outcome"] == "converged" and far["decided_by"] in decide.REASONS
+    assert decide.OUTCOME_OF[far["decided_by"]] == "converged" and far["stop_time"] < 0.5 * far["budget"]

@@ -225,13 +225,22 @@ def test_a_sensor_between_the_arm_and_another_controller(ours, fmus, tmp_path):
 
 @needs_gcc
 def test_the_sensor_loop_sweeps_over_the_sensors_parameter(ours, fmus, tmp_path):
-    sw = api.sweep(str(_sensor_scenario(tmp_path, fmus)), grid=["sensor.resolution_angle=0.0005:0.05:3"],
-                   fmus=ours, progress=False)
-    rows = list(sw)
+    """--no-early-stop: each cell is the single run of its values; with early decisions (the default) a
+    loop that no model predicts has 10 x its stop time as its budget, and its outcome is that of the
+    single run of the budget."""
+    grid = ["sensor.resolution_angle=0.0005:0.05:3"]
+    tables = {early: list(api.sweep(str(_sensor_scenario(tmp_path, fmus)), grid=grid, fmus=ours, progress=False,
+                                    early_stop=early)) for early in (False, True)}
+    rows = tables[False]
     assert [r["sensor.resolution_angle"] for r in rows] == pytest.approx([0.0005, 0.02525, 0.05])
     single = api.simulate(str(_sensor_scenario(tmp_path, fmus, 0.05)), fmus=ours, echo=lambda line: None)
     assert rows[-1]["outcome"] == single.summary["outcome"]
     assert rows[-1]["max_abs_e_tail"] == single.summary["max_abs_e_tail"]
+    cell = tables[True][-1]
+    assert cell["budget"] == pytest.approx(10 * single.summary["stop_time"]) and cell["stop_time"] <= cell["budget"]
+    long = api.simulate(str(_sensor_scenario(tmp_path, fmus, 0.05)), overrides={"experiment.stop_time": cell["budget"]},
+                        fmus=ours, echo=lambda line: None)
+    assert cell["outcome"] == long.summary["outcome"], (cell, long.summary["outcome"])
 
 
 @needs_gcc

@@ -192,11 +192,22 @@ def _echo(echo: Optional[Echo]) -> Echo:
     return default
 
 
+def check_early_stop(early_stop: Any, seconds: bool) -> None:
+    """ScenarioError (one line) unless ``early_stop`` is True or False (or, with ``seconds``, a time
+    T > 0 [s] whose tail decides)."""
+    if isinstance(early_stop, bool):
+        return
+    if seconds and isinstance(early_stop, (int, float)) and 0 < early_stop < 1e6:
+        return
+    allowed = "True, False or a time T in (0, 1e6) s" if seconds else "True or False"
+    raise ScenarioError(f"early_stop={early_stop!r}: must be {allowed}")
+
+
 def simulate(scenario: ScenarioLike = None, *, overrides: Overrides = None, out: Optional[PathLike] = None,
              engine: str = "fmpy", progress: bool = False, fmus: Optional[PathLike] = None,
              plots: bool = False, echo: Optional[Echo] = None, adaptive_stop: bool = False,
              max_stop_time: Optional[float] = None, controller_fmu: Optional[PathLike] = None,
-             plant_fmu: Optional[PathLike] = None) -> Result:
+             plant_fmu: Optional[PathLike] = None, early_stop: Union[bool, float] = False) -> Result:
     """Co-simulate one scenario (what ``scara-cosim run`` does) and return its ``Result``.
 
     Args:
@@ -222,6 +233,10 @@ def simulate(scenario: ScenarioLike = None, *, overrides: Overrides = None, out:
             20000 samples, the longer).
         controller_fmu: an FMU of another tool as the controller (as ``load_scenario``).
         plant_fmu: an FMU of another tool as the plant.
+        early_stop: the run ends as soon as its outcome is decided (the sweep's early decisions,
+            cosim/decide.py): ``stop_reason`` "decided", and summary.json's ``early_stop`` says by which
+            rule (``decided_by``) and when (``t_decided`` [s]); a time T [s] instead of True: decided on
+            the tail of a run of T. False (the default): the run goes to its stop time.
 
     Returns:
         The run's ``Result``: ``data`` (every column by FMI name), ``units``, ``summary``, ``plot()``.
@@ -235,6 +250,7 @@ def simulate(scenario: ScenarioLike = None, *, overrides: Overrides = None, out:
     from scara_cosim import engines
     from scara_cosim.cosim import results
     from scara_cosim.system.model import System
+    check_early_stop(early_stop, seconds=True)
     sc = scenario if isinstance(scenario, System) and overrides is None else load(
         scenario, overrides, controller_fmu=controller_fmu, plant_fmu=plant_fmu)
     if isinstance(sc, System):
@@ -260,7 +276,7 @@ def simulate(scenario: ScenarioLike = None, *, overrides: Overrides = None, out:
         raise ScenarioError(f"fmus={os.fspath(fmus)!r}: the SSP package {sc.source} brings its own FMUs")
     summary = engines.simulate(sc, folder, engine, Path(fmu_dir) if fmu_dir else None if fmus is None
                                else Path(fmus), echo=_echo(echo),
-                               progress_bar=progress, quiet=not progress, store=store)
+                               progress_bar=progress, quiet=not progress, store=store, early_stop=early_stop)
     if stop_rule is not None:
         summary["adaptive_stop"] = stop_rule
     if kind != folders.plain_kind(sc.name):       # what the run (and its folder) is the result of, where it is

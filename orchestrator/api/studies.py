@@ -11,7 +11,7 @@ from pathlib import Path
 from typing import Any, Dict, Iterable, List, Mapping, Optional, Sequence, Tuple, Union, cast
 
 from scara_cosim.api.reports import AnalysisReport, ReproduceRow, ReproduceTable, SweepTable
-from scara_cosim.api.runs import Overrides, PathLike, ScenarioLike, _split, load_scenario
+from scara_cosim.api.runs import Overrides, PathLike, ScenarioLike, _split, check_early_stop, load_scenario
 from scara_cosim.errors import ScenarioError
 
 GridSpec = Union[Mapping[str, Union[Tuple[float, float, int], str]], Sequence[str]]
@@ -127,7 +127,7 @@ def sweep(scenario: Union[str, "os.PathLike[str]", None] = None, *, grid: GridSp
           fmus: Optional[PathLike] = None, progress: bool = False, reuse: bool = True,
           adaptive_stop: bool = True, max_stop_time: Optional[float] = None,
           controller_fmu: Optional[PathLike] = None, plant_fmu: Optional[PathLike] = None,
-          refine: Optional[int] = None) -> SweepTable:
+          refine: Optional[int] = None, early_stop: bool = True) -> SweepTable:
     """Co-simulate a grid of one or two plant/controller parameters (``scara-cosim sweep``).
 
     Args:
@@ -157,6 +157,11 @@ def sweep(scenario: Union[str, "os.PathLike[str]", None] = None, *, grid: GridSp
         refine: LEVELS: co-simulate a coarse grid (every 2^LEVELS-th point and its lines) and then only
             where co-simulated outcomes differ; the other cells are inferred (studies/refine.py; columns
             ``cell``: ran | inferred, ``inferred_from``). None: every cell.
+        early_stop: each cell ends as soon as its outcome is decided (cosim/decide.py); ``stop_time`` is
+            then when it stopped [s], ``budget`` the stop time it had [s] and ``decided_by`` the rule that
+            ended it; a loop that no model describes (another tool's FMU) gets the longest budget
+            (``max_stop_time``) to show its outcome. False: every cell runs its whole stop time, as before
+            early decisions (the same outcomes, bit for bit, but the wall times).
 
     Returns:
         Every cell in cell order, as sweep.csv holds them (``SweepTable``).
@@ -171,6 +176,7 @@ def sweep(scenario: Union[str, "os.PathLike[str]", None] = None, *, grid: GridSp
 
     if setup not in setups.NAMES:
         raise ScenarioError(f"setup {setup!r} is not one of {', '.join(setups.NAMES)}")
+    check_early_stop(early_stop, seconds=False)
     sets, values = _split(overrides)
     name = None if scenario is None else os.fspath(scenario)
     given = {"plant_fmu": plant_fmu, "controller_fmu": controller_fmu}
@@ -191,7 +197,8 @@ def sweep(scenario: Union[str, "os.PathLike[str]", None] = None, *, grid: GridSp
     sw = sweep_mod.sweep(None if out is None else Path(out), axes, base, setup,
                          (str(paths["ScaraPlant"]), str(paths["DsmcController"])), workers=workers,
                          scheduler=scheduler, resume=resume, progress=progress, reuse=reuse,
-                         adaptive_stop=adaptive_stop, max_stop_time=max_stop_time, refine=refine)
+                         adaptive_stop=adaptive_stop, max_stop_time=max_stop_time, refine=refine,
+                         early_stop=early_stop)
     rows = [{c: (None if sw.done[i].get(c) in (None, "") else sw.done[i][c]) for c in sw.columns}
             for i in sorted(sw.done)]
     return SweepTable(rows, sw.columns, axes, setup, None if out is None else Path(out), sw.counts())

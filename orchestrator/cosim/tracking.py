@@ -23,7 +23,7 @@ period, a switching one at every sample or two.
 from __future__ import annotations
 
 import math
-from typing import Any, Dict
+from typing import Any, Dict, Optional, Tuple
 
 import numpy as np
 
@@ -47,14 +47,17 @@ def _max(a: np.ndarray) -> float:
 
 
 def outcome(t: np.ndarray, e: np.ndarray, tau: np.ndarray, Ts: float, omega_ref: float,
-            bound_passed: bool) -> Dict[str, Any]:
+            bound_passed: bool, tail: Optional[Tuple[float, float]] = None) -> Dict[str, Any]:
     """The outcome and its figures from the sample-instant series t [s], e (n x 2) [rad] and
-    tau (n x 2) [N.m] of what ran; ``bound_passed``: the run stopped at a divergence bound."""
+    tau (n x 2) [N.m] of what ran; ``bound_passed``: the run stopped at a divergence bound; ``tail``:
+    (start, start of its second half) [s] of the tail (default: the last 20 % and 10 % of the run)."""
     t_end = float(t[-1]) if t.size else 0.0
     t_tail, t_mid = (1 - classify.TAIL) * t_end, (1 - classify.TAIL / 2) * t_end
-    tail, late = t >= t_tail, t >= t_mid
-    first = tail & ~late
-    max_e = _max(e[tail])
+    if tail is not None:
+        t_tail, t_mid = tail
+    in_tail, late = t >= t_tail, t >= t_mid
+    first = in_tail & ~late
+    max_e = _max(e[in_tail])
     figures: Dict[str, Any] = {"max_abs_e_tail": max_e, "max_abs_tau": _max(tau),
                                            "torque_sign_changes_tail": 0.0}
     if bound_passed or not (np.isfinite(e).all() and np.isfinite(tau).all()):
@@ -64,8 +67,8 @@ def outcome(t: np.ndarray, e: np.ndarray, tau: np.ndarray, Ts: float, omega_ref:
     if e2 > classify.GROWTH * e1 and e2 > E_FLOOR:
         figures["outcome"] = "diverged"
         return figures
-    d = np.diff(tau[tail], axis=0)
-    dt_late = late[tail][1:]
+    d = np.diff(tau[in_tail], axis=0)
+    dt_late = late[in_tail][1:]
     changes, a1, a2 = 0, 0.0, 0.0
     for j in range(tau.shape[1]):
         sg = np.sign(d[:, j])

@@ -162,8 +162,8 @@ def fixed_layout(fig: "Figure") -> None:
     kind, so the set's figures line up): what tight_layout gives these figures, at half the drawing cost
     (tight_layout lays out every tick label once more before the figure is drawn)."""
     w, h = fig.get_size_inches()
-    grid = fig.axes[0].get_subplotspec().get_gridspec() if fig.axes else None
-    rows, cols = grid.get_geometry() if grid is not None else (1, 1)
+    spec = fig.axes[0].get_subplotspec() if fig.axes else None
+    rows, cols = spec.get_gridspec().get_geometry() if spec is not None else (1, 1)
     m = _MARGIN
     ax_h = (h - m["top"] - m["bottom"] - (rows - 1) * m["between_rows"]) / rows
     ax_w = (w - m["left"] - m["right"] - (cols - 1) * m["between_cols"]) / cols

@@ -233,3 +233,28 @@ def gauss_seidel(plant: Instance, ctrl: Instance, n: int, h: float, t0: float = 
 def gs():
     """The Gauss-Seidel loop above, as a fixture (test modules do not import conftest)."""
     return gauss_seidel
+
+
+class ReproduceRun(NamedTuple):
+    """One ``scara_cosim.reproduce`` run: its table (the API's return), its folder, what it wrote on stderr."""
+
+    table: Any
+    folder: Path
+    err: str
+
+
+@pytest.fixture(scope="session")
+def reproduce_run(tmp_path_factory) -> ReproduceRun:
+    """The thesis table (15 runs of 8 s, their figures, the energy check) made once per worker, through the
+    API with its progress bar on (stderr captured), for every test that checks a reproduce report."""
+    import contextlib
+    import io
+
+    import orch_helpers as H
+    import scara_cosim
+    out = tmp_path_factory.mktemp("reproduce") / "report"
+    err = io.StringIO()
+    with contextlib.redirect_stderr(err):
+        table = scara_cosim.reproduce(out, stop_time=8.0, workers=2, progress=True,
+                                      fmus=H.built_fmus(tmp_path_factory))
+    return ReproduceRun(table, out, err.getvalue())

@@ -122,8 +122,8 @@ def bisect(run: Callable[[scenario.Scenario], str], base: Dict[str, Dict[str, An
 
 
 def limit_points(fmu_dir: Path, base_sc: scenario.Scenario, fractions: Sequence[float], steps: int,
-                 progress: Callable[[str], None]) -> List[Dict[str, Any]]:
-    """Every law at every d of ``fractions``: the bisection rows."""
+                 progress: Callable[[str], None], law_names: Sequence[str] = laws.LAWS) -> List[Dict[str, Any]]:
+    """Every law of ``law_names`` (default: all) at every d of ``fractions``: the bisection rows."""
     from scara_cosim import engines
 
     base = json.loads(json.dumps(base_sc.as_dict()))
@@ -137,7 +137,7 @@ def limit_points(fmu_dir: Path, base_sc: scenario.Scenario, fractions: Sequence[
             if not s["complete"] and s["stop_reason"] == "fmu_error":
                 return "failed"
             return s["outcome"]
-        for law in laws.LAWS:
+        for law in law_names:
             for d in fractions:
                 pred = inside_limit(law, d, c["alpha"], c["gamma"], c["phi"])
                 start = None if law in laws.LINEAR else START_UNANALYSED
@@ -191,14 +191,15 @@ def _code(v: Optional[float]) -> Any:
 
 def study(out: Optional[Path], fmu_dir: Path, base_sc: scenario.Scenario, fractions: Sequence[float] = DEFAULT_D,
           steps: int = 6, map_cells: int = 16, workers: int = 0, with_maps: bool = True,
-          quiet: bool = True, name: Optional[str] = None) -> Dict[str, Any]:
-    """Run the study; write its tables and figures into ``out`` (None: nothing written, no maps)."""
+          quiet: bool = True, name: Optional[str] = None, law_names: Sequence[str] = laws.LAWS) -> Dict[str, Any]:
+    """Run the study; write its tables and figures into ``out`` (None: nothing written, no maps).
+    ``law_names``: the laws whose limits are co-simulated (default: all; the curves are every linear law's)."""
     from scara_cosim.studies import delay_figures
 
     c = base_sc.controller
     say = (lambda text: None) if quiet else (lambda text: print(f"study delay: {text}", flush=True))
     curve = curves(c["alpha"], c["gamma"], c["phi"])
-    points = limit_points(fmu_dir, base_sc, fractions, steps, say)
+    points = limit_points(fmu_dir, base_sc, fractions, steps, say, law_names)
     result: Dict[str, Any] = {
         "lambda": c["lambda"], "alpha": c["alpha"], "gamma": c["gamma"], "phi": c["phi"],
         "beta": c["alpha"] + c["gamma"] / c["phi"],

@@ -76,9 +76,9 @@ def test_sweep_refuses_bad_requests_before_running(fmu_dir, tmp_path):
     assert not out.exists()
 
 
-def test_reproduce_rows_are_table_json(fmu_dir, tmp_path):
-    out = tmp_path / "rep"
-    rows = scara_cosim.reproduce(out, stop_time=0.2, workers=2, fmus=fmu_dir)
+def test_reproduce_rows_are_table_json(reproduce_run, fmu_dir):
+    """The conftest's one reproduce run (through the API) of the worker: its rows are table.json's."""
+    rows, out = reproduce_run.table, reproduce_run.folder
     assert len(rows) == 15
     assert rows == json.loads((out / "table.json").read_text())
     assert {(r["scenario"], r["setup"]) for r in rows} == {

@@ -43,11 +43,13 @@ def test_no_stable_and_no_limit_are_one_run_each():
 def test_cosimulated_limits_match_the_analysis(tmp_path_factory):
     """At d = 0.5: the thesis' limit 0.334 and the predictor's 1.155 (zoh's), each bracketed by
     co-simulations of the arm within 3 % (the co-simulated limit sits at most ~1.5 % below: next to
-    the limit the loop decays too slowly for any finite run)."""
+    the limit the loop decays too slowly for any finite run).  Only these two laws are bisected here; every
+    law goes through the whole study in tests/studies/test_every_law.py."""
     fmu_dir = H.built_fmus(tmp_path_factory)
     res = delay.study(None, fmu_dir, H.load(None, [], stop_time=20.0), fractions=(0.5,), steps=4,
-                      with_maps=False)
+                      with_maps=False, law_names=("thesis", "predictor"))
     pts = {p["law"]: p for p in res["points"]}
+    assert list(pts) == ["thesis", "predictor"]
     for law, want in (("thesis", 0.33430), ("predictor", 2 / math.sqrt(3))):
         p = pts[law]
         assert p["note"] == "bisected", p

@@ -1,4 +1,5 @@
-"""reproduce: the short version (8 s of simulated time) through the CLI.
+"""reproduce: the short version (8 s of simulated time), one run shared by the tests (the conftest's
+``reproduce_run``, through the API with its progress bar; the CLI's form is run by tests/test_docs_commands.py).
 
 The table has all 15 rows; wherever the matching model predicts divergence
 with a clear margin (both loops' spectral radius >= 1.05) the run diverges;
@@ -23,11 +24,8 @@ CHATTER_BOUND_PHI = 20.0
 
 
 @pytest.fixture(scope="module")
-def report(tmp_path_factory):
-    out = tmp_path_factory.mktemp("reproduce")
-    code = cli.main(["reproduce", "--out", str(out), "--stop-time", "8", "--quiet"])
-    assert code == 0
-    return out
+def report(reproduce_run):
+    return reproduce_run.folder
 
 
 def test_table_has_every_scenario_in_every_setup(report):
@@ -75,12 +73,13 @@ def test_report_states_each_disagreement(report):
             assert f"{r['scenario']} / {r['setup']}:" in md
 
 
-def test_energy_never_rises(report):
-    from scara_cosim.fmutools.fmu_files import default_paths
-    check = energy.energy_check(default_paths()["ScaraPlant"], stop_time=25.0)
+def test_energy_never_rises(reproduce_run):
+    check = reproduce_run.table.energy          # the report's own check: energy.STOP_TIME of free motion
+    assert check["stop_time"] == energy.STOP_TIME >= 25.0
     assert check["monotone"], check["max_rise"]
     assert check["E_end"] < check["E_start"]
     assert check["t_rest"] is not None and check["t_rest"] < 25.0
+    assert (reproduce_run.folder / "energy.png").stat().st_size > 0
 
 
 def test_bad_arguments_are_refused(tmp_path, capsys):
@@ -90,9 +89,8 @@ def test_bad_arguments_are_refused(tmp_path, capsys):
     assert not (tmp_path / "r").exists()
 
 
-def test_the_progress_bar_counts_the_runs_the_table_has(tmp_path, capsys):
-    table = __import__("scara_cosim").reproduce(tmp_path / "r", stop_time=1.0, progress=True)
-    err = capsys.readouterr().err
+def test_the_progress_bar_counts_the_runs_the_table_has(reproduce_run):
+    table, err = reproduce_run.table, reproduce_run.err
     assert len(table) == 15
     assert "15/15" in err and "/16" not in err
     assert "the energy check (Fig. 11)" in err

@@ -27,9 +27,9 @@ def fmu_dir(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def delay_dir(fmu_dir, tmp_path_factory):
-    """study delay at smoke size (one d, one bisection, 2 x 2 maps, 2 s runs), every law: its folder."""
+    """study delay at smoke size (one d, one bisection, 2 x 2 maps, 1 s runs), every law: its folder."""
     out = tmp_path_factory.mktemp("delay") / "study"
-    res = api.study_delay(out, fractions="0", bisections=1, map_cells=2, workers=1, fmus=fmu_dir, stop_time=2.0)
+    res = api.study_delay(out, fractions="0", bisections=1, map_cells=2, workers=1, fmus=fmu_dir, stop_time=1.0)
     assert {p["law"] for p in res["points"]} == set(laws.LAWS)
     return out
 

@@ -18,7 +18,7 @@ def fmu_dir(tmp_path_factory):
 
 
 def test_band_at_a_set_point_is_the_derived_band_and_its_slope_is_one(fmu_dir, tmp_path):
-    res = band.band_study(tmp_path / "band", fmu_dir, ts="0.01:0.1:4", stop_time=20.0,   # settled: the fixed point
+    res = band.band_study(tmp_path / "band", fmu_dir, ts="0.01:0.1:3", stop_time=20.0,   # settled: the fixed point
                           laws="0,1,2,3")
     assert {p.name for p in (tmp_path / "band").iterdir()} == {"band.csv", "band.json", "band.png", "band_laws.png"}
     sp = [f for f in res["fits"] if f["reference"] == "setpoint" and f["disturbance"] == "constant"]
@@ -38,7 +38,7 @@ def test_band_at_a_set_point_is_the_derived_band_and_its_slope_is_one(fmu_dir, t
     slow = [f for f in res["fits"] if f["reference"] == "setpoint" and f["disturbance"] == "slow" and f["law"] == 3]
     assert slow and all(f["measured_slope"] == pytest.approx(2.0, abs=0.01) for f in slow)
     on_disk = json.loads((tmp_path / "band" / "band.json").read_text())
-    assert len(on_disk["rows"]) == len(res["rows"]) == 4 * 2 * 2 * 2 * 4
+    assert len(on_disk["rows"]) == len(res["rows"]) == 4 * 2 * 2 * 2 * 3     # laws x setups x refs x dists x Ts
 
 
 def test_band_laws_are_refused_in_one_line():

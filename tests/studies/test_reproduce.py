@@ -94,3 +94,25 @@ def test_the_progress_bar_counts_the_runs_the_table_has(reproduce_run):
     assert len(table) == 15
     assert "15/15" in err and "/16" not in err
     assert "the energy check (Fig. 11)" in err
+
+
+def test_the_cli_passes_its_options_and_prints_the_tables_counts(reproduce_run, tmp_path, capsys, monkeypatch):
+    """`scara-cosim reproduce` is api.reproduce with its options, then two lines counted from the table (the
+    shared run's table stands for the run here; the CLI's own full run is tests/test_docs_commands.py's)."""
+    from scara_cosim import api
+    calls = []
+
+    def fake(out, **kwargs):
+        calls.append((out, kwargs))
+        return reproduce_run.table
+    monkeypatch.setattr(api, "reproduce", fake)
+    out = tmp_path / "r"
+    assert cli.main(["reproduce", "--out", str(out), "--stop-time", "8", "--workers", "3", "--quiet"]) == 0
+    assert calls == [(out, {"stop_time": 8.0, "workers": 3, "progress": False})]
+    rows = json.loads((reproduce_run.folder / "table.json").read_text())
+    agree = sum(r["agrees_with_prediction"] for r in rows)
+    thesis = sum(r["agrees_with_thesis"] is True for r in rows)
+    energy_word = "monotone" if reproduce_run.table.energy["monotone"] else "NOT monotone"
+    assert capsys.readouterr().out.splitlines() == [
+        f"15 runs: {agree} agree with their model's prediction, {thesis} with the thesis; energy check: {energy_word}",
+        f"report: {out}/report.md and report.html (tables: table.csv, table.json)"]

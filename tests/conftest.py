@@ -250,11 +250,9 @@ def reproduce_run(tmp_path_factory) -> ReproduceRun:
     import contextlib
     import io
 
-    import orch_helpers as H
     import scara_cosim
     out = tmp_path_factory.mktemp("reproduce") / "report"
     err = io.StringIO()
-    with contextlib.redirect_stderr(err):
-        table = scara_cosim.reproduce(out, stop_time=8.0, workers=2, progress=True,
-                                      fmus=H.built_fmus(tmp_path_factory))
+    with contextlib.redirect_stderr(err):        # the project's FMUs (built when missing or stale), as the CLI
+        table = scara_cosim.reproduce(out, stop_time=8.0, workers=2, progress=True)
     return ReproduceRun(table, out, err.getvalue())

@@ -116,3 +116,29 @@ def test_the_cli_passes_its_options_and_prints_the_tables_counts(reproduce_run, 
     assert capsys.readouterr().out.splitlines() == [
         f"15 runs: {agree} agree with their model's prediction, {thesis} with the thesis; energy check: {energy_word}",
         f"report: {out}/report.md and report.html (tables: table.csv, table.json)"]
+
+
+def _row(outcome, prediction, rho_in, thesis_outcome=None, setup="continuous"):
+    """A table row as reproduce makes it, for the report's sentences (reproduce_report.explain)."""
+    model = setups.MODEL_OF_SETUP[setup]
+    return {"scenario": "thesis-fig19", "setup": setup, "model": model, "lambda_Ts": 0.5, "beta": 1.0,
+            "outcome": outcome, "prediction": prediction, "agrees_with_prediction": outcome == prediction,
+            "thesis_outcome": thesis_outcome, "thesis_reports": "converges",
+            "agrees_with_thesis": None if thesis_outcome is None else outcome == thesis_outcome,
+            "_model": {"spectral_radius": rho_in, "stable": rho_in < 1,
+                       "reaching": {"spectral_radius": 0.5, "stable": True}}}
+
+
+def test_each_kind_of_disagreement_has_its_sentence():
+    from scara_cosim.studies import reproduce_report as rr
+    cases = [(_row("chattering", "converged", 1.01), "cannot tell"),
+             (_row("chattering", "converged", 0.5), "ignores the nonlinear arm"),
+             (_row("converged", "chattering", 1.5), "can die out"),
+             (_row("diverged", "converged", 0.5), "linearises the arm"),
+             (_row("diverged", "diverged", 1.5, "converged", "thesis"), "the thesis' own difference model"),
+             (_row("diverged", "diverged", 1.5, "converged"), "a different experiment whose stability is that of")]
+    for r, words in cases:
+        (text,) = rr.explain(r)
+        assert text.startswith("thesis-fig19 / " + r["setup"] + ": ") and words in text, (words, text)
+    assert rr.explain(_row("converged", "converged", 0.5, "converged")) == []
+    assert rr._fmt(None) == "-" and rr._fmt(False) == "**no**" and rr._fmt(0.12345) == "0.123"

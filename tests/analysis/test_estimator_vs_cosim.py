@@ -21,6 +21,10 @@ from scara_cosim.system import scenario
 LAM, ALPHA, GAMMA, PHI = 5.0, 0.5, 0.01, 0.02
 SETUP_OF = {"euler": ("thesis", 0.0), "zoh": ("continuous", 0.0), "zoh_delay": ("delayed", 0.0),
             "zoh_fractional": ("continuous", 0.5)}
+# Runs of 1000 samples and more, through the FMUs: under coverage (--cov) they take five times as long.
+# The first point of each test is measured; the others run untraced (pytest-cov's no_cover): the same
+# lines of the estimators, the FMUs and the classifier run in the first point and in tests/cosim.
+UNTRACED = pytest.mark.no_cover
 ESTIMATORS = {"difference": (1, [], (0.0, 0.0)),
               "pole0.5": (3, ["controller.observer_pole=0.5"], estimators.pole_gains(0.5)),
               "kalman0.05": (3, ["controller.observer_noise_ratio=0.05"], estimators.kalman_gains(0.05))}
@@ -36,7 +40,8 @@ def _points():
                 if lim is None or lim == float("inf"):
                     continue
                 for f in (0.88, 1.12):
-                    out.append(pytest.param(name, model, d, f * lim / LAM, id=f"{name}-{model}-{which}-{f}"))
+                    out.append(pytest.param(name, model, d, f * lim / LAM, marks=[UNTRACED] if out else [],
+                                            id=f"{name}-{model}-{which}-{f}"))
     return out
 
 
@@ -58,10 +63,11 @@ def _law_points():
                 if not iv or iv[0][0] > 0.0 or iv[0][1] == float("inf"):
                     continue
                 for f in (0.88, 1.12):
-                    marks = ()
+                    marks = [UNTRACED] if out else []
                     if (law, model, which, f) in ENTRAINED:
-                        marks = pytest.mark.xfail(strict=True, reason="a slow limit cycle entrained by the reference "
-                                                  "(classified converged); with ref_omega = 0 it agrees, below")
+                        marks.append(pytest.mark.xfail(strict=True, reason="a slow limit cycle entrained by the "
+                                                       "reference (classified converged); with ref_omega = 0 it "
+                                                       "agrees, below"))
                     out.append(pytest.param(law, model, f * iv[0][1] / LAM, marks=marks,
                                             id=f"{law}-{model}-{which}-{f}"))
     return out
@@ -95,7 +101,7 @@ def test_prediction_matches_cosimulation(master, name, model, d, ts):
     assert summary["outcome"] == pred, (name, model, ts, summary["outcome"], pred, summary["max_abs_s_tail"])
 
 
-@pytest.mark.parametrize("f", [0.88, 1.12])
+@pytest.mark.parametrize("f", [0.88, pytest.param(1.12, marks=UNTRACED)])
 def test_with_a_constant_reference_the_implicit_law_with_the_observer_agrees(master, f):
     """The xfail case above without the reference's forcing: each side of the limit as predicted."""
     l1, l2 = ESTIMATORS["pole0.5"][2]

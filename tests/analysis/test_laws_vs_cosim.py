@@ -30,6 +30,10 @@ from scara_cosim.system import scenario
 LAM, ALPHA, GAMMA, PHI = 5.0, 0.5, 0.01, 0.02
 SETUP_OF = {"euler": ("thesis", 0.0), "zoh": ("continuous", 0.0), "zoh_delay": ("delayed", 1.0),
             "zoh_fractional": ("continuous", 0.5)}
+# Runs of 1000 samples and more, through the FMUs: under coverage (--cov) they take five times as long.
+# The first point of each test is measured; the others run untraced (pytest-cov's no_cover): the same
+# lines of the laws, the FMUs and the classifier run in the first point and in tests/cosim.
+UNTRACED = pytest.mark.no_cover
 SLOW_CYCLES = {("implicit", "zoh_fractional", "inside", 1.12), ("implicit", "zoh_fractional", "reaching", 0.88)}
 
 
@@ -45,11 +49,11 @@ def _points():
                 if ts_max is None or ts_max == float("inf"):
                     continue
                 for f in (0.88, 1.12):
-                    marks = ()
+                    marks = [UNTRACED] if out else []
                     if (law, model, which, f) in SLOW_CYCLES:
-                        marks = pytest.mark.xfail(strict=True, reason="limit cycle entrained by the "
-                                                  "reference: a response of its period, classified converged "
-                                                  "(module docstring, docs/analysis.md)")
+                        marks.append(pytest.mark.xfail(strict=True, reason="limit cycle entrained by the "
+                                                       "reference: a response of its period, classified converged "
+                                                       "(module docstring, docs/analysis.md)"))
                     out.append(pytest.param(law, model, d, f * ts_max, marks=marks,
                                             id=f"{law}-{model}-{which}-{f}"))
     return out
@@ -70,7 +74,8 @@ def test_prediction_matches_cosimulation(master, law, model, d, ts):
     assert summary["outcome"] == pred, (law, model, ts, summary["outcome"], pred, summary["max_abs_s_tail"])
 
 
-@pytest.mark.parametrize("which,f", [("inside", 0.88), ("inside", 1.12), ("reaching", 0.88), ("reaching", 1.12)])
+@pytest.mark.parametrize("which,f", [("inside", 0.88)] + [pytest.param(*p, marks=UNTRACED) for p in
+                                                          (("inside", 1.12), ("reaching", 0.88), ("reaching", 1.12))])
 def test_with_a_constant_reference_the_implicit_law_at_d_half_agrees(master, which, f):
     """The xfail cases above without the reference's forcing (ref_omega = 0: q_d constant, the
     start error a step): each side of both limits gives the predicted outcome."""

@@ -219,6 +219,9 @@ def _peak_bytes(sc, folder, master) -> int:
     return peak
 
 
+# without coverage (pytest-cov's no_cover): tracemalloc would count coverage's own allocations, and
+# these 220 s of runs took three times as long traced; the same runner lines run in the runs above
+@pytest.mark.no_cover
 @pytest.mark.parametrize("to_disk", [True, False], ids=["result-folder", "no-folder"])
 def test_memory_does_not_grow_with_the_length_of_the_run(to_disk, master, tmp_path, monkeypatch):
     """20 s and 200 s at Ts = 0.01 s (2001 and 20001 rows; the Euler plant, for speed: the sink

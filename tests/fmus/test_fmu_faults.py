@@ -103,7 +103,8 @@ FAULTS = [
     Fault(C, "setReal of a parameter after initialisation", lambda i: (init(i), i.set(Ts=0.02)), FATAL,
           ["controller.Ts is a fixed parameter"]),
     Fault(C, "setBoolean of a parameter after initialisation",
-          lambda i: (init(i), i.set(computation_delay=True)), FATAL, ["controller.computation_delay is a fixed parameter"]),
+          lambda i: (init(i), i.set(computation_delay=True)), FATAL,
+          ["controller.computation_delay is a fixed parameter"]),
     Fault(C, "parameter refused at exitInitializationMode", lambda i: init(i, alpha=2.0), FATAL,
           ["controller.alpha = 2.0 is outside (0, 2)"]),
 ]
@@ -164,8 +165,14 @@ def test_fault_gives_a_non_ok_status_a_message_and_the_host_survives(fault, inst
 def test_messages_need_logging_on(fmus, instantiate, gs, reference):
     """pythonfmu forwards the FMU's messages only when the instance was made with loggingOn:
     without it the status is the same and nothing reaches the logger."""
-    from fmpy.fmi2 import (calloc, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
-                           fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, free)
+    from fmpy.fmi2 import (
+        calloc,
+        fmi2CallbackAllocateMemoryTYPE,
+        fmi2CallbackFreeMemoryTYPE,
+        fmi2CallbackFunctions,
+        fmi2CallbackLoggerTYPE,
+        free,
+    )
     got: List[str] = []
     cb = fmi2CallbackFunctions()
     cb.logger = fmi2CallbackLoggerTYPE(lambda env, name, status, category, message: got.append(message))
@@ -216,8 +223,9 @@ def test_all_faults_in_one_fresh_process(tmp_path):
     if os.environ.get("SCARA_FAULTS_CHILD"):
         pytest.skip("already the child process")
     env = dict(os.environ, SCARA_FAULTS_CHILD="1")
-    proc = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", str(Path(__file__)),
-                           "-k", "not one_fresh_process", "--basetemp", str(tmp_path / "child")],
+    # -n 0: in this one interpreter (not in pytest-xdist's workers, which addopts asks for)
+    proc = subprocess.run([sys.executable, "-m", "pytest", "-q", "-n", "0", "-p", "no:cacheprovider",
+                           str(Path(__file__)), "-k", "not one_fresh_process", "--basetemp", str(tmp_path / "child")],
                           capture_output=True, text=True, timeout=300, env=env, cwd=Path(__file__).parents[2])
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
     assert f"{len(FAULTS) + 2} passed, 1 deselected, 1 xfailed" in proc.stdout, proc.stdout[-1000:]

@@ -95,7 +95,9 @@ def _loop(instantiate, params, M, summed):
     return np.array(rows)
 
 
-@pytest.mark.parametrize("mode", MODES)
+# 2 x 8000 samples through the FMUs per mode, five times as long under coverage: the first mode is
+# measured, the delay modes run untraced (pytest-cov's no_cover; their lines run in tests/cosim/test_delay_fraction.py)
+@pytest.mark.parametrize("mode", [m if m == "no delay" else pytest.param(m, marks=pytest.mark.no_cover) for m in MODES])
 def test_a_host_summing_its_time_runs_the_index_timed_loop(instantiate, mode):
     params, M = MODES[mode]
     summed = _loop(instantiate, params, M, summed=True)         # raises on a refused step

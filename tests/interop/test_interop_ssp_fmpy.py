@@ -121,6 +121,7 @@ LONG = ["experiment.stop_time=1000.0", "controller.Ts=0.1", "controller.lambda=1
         "controller.phi=0.2", "controller.gamma=0.02"]
 
 
+@pytest.mark.no_cover     # 10^4 steps through the FMUs, five times as long traced; their lines run in the 20 s runs
 def test_simulate_ssp_sums_its_time_for_1000_s(fmu_dir, tmp_path):
     """fmpy sums its time (t += h): at Ts = 0.1 s the sum is more than 1e-9 Ts off k Ts from step 7415
     (741.5 s) on, where the controller used to refuse the step as crossing the instant (at Ts = 0.01 s:

@@ -249,7 +249,10 @@ def _assert_within_rtol(sc, ours, ref):
         assert float(np.max(np.abs(a[col] - b[col]))) <= n * (atol + rtol * scale), col
 
 
-@pytest.mark.parametrize("name", THESIS)
+# the longest runs (fig13, fig35: 20 s and more, five times as long under coverage) untraced (pytest-cov's
+# no_cover); fig19, fig25 and fig29 run the same lines of both loops, converging and diverging, traced
+@pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.no_cover) if n in ("thesis-fig13", "thesis-fig35")
+                                  else n for n in THESIS])
 def test_thesis_scenarios_keep_their_outcomes(me_dir, fmu_dir, name):
     """The outcome of the continuous setup (the adaptive Co-Simulation plant: fig19 converges there, it
     chatters in the thesis' Euler model only); a run that does not diverge, the whole trajectory."""

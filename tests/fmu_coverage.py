@@ -12,6 +12,11 @@ module, as the build writes them), and records its lines under the repository
 file, with line numbers mapped back.  A copy of other sources (an FMU built
 from older code) is not claimed and not measured.
 
+The repository's runtime files themselves (plant/, controller/, orchestrator/fmi_runtime,
+orchestrator/disturbance) are claimed too, line for line, so that every process records them under
+this plugin: coverage refuses to combine the data of a process that measured a file with a plugin
+and of one that measured it without (pytest-xdist's workers).
+
 Cost: coverage's C tracer calls ``line_number_range`` (Python) on every line
 event of a claimed file, so code inside the FMUs runs slower than other
 measured code.
@@ -34,6 +39,9 @@ _PYFMU = re.compile(r"^from pythonfmu(?:\.enums)? import ([\w, ]+)$")
 _COMPAT = re.compile(r"^from scara_\w+_[0-9a-f]{12} import ([\w, ]+)$")
 # package below scara_cosim -> folder (pyproject.toml [tool.setuptools.package-dir])
 _FOLDERS = {"plant": ROOT / "plant", "controller": ROOT / "controller"}
+# the folders of the FMUs' runtime code: their files are claimed when they run outside the FMUs too
+_RUNTIME = tuple(f"{p}{os.sep}" for p in (ROOT / "plant", ROOT / "controller", ROOT / "orchestrator" / "fmi_runtime",
+                                          ROOT / "orchestrator" / "disturbance"))
 
 
 def _candidates(flat: str) -> List[Path]:
@@ -81,10 +89,10 @@ def line_table(original: str, bundled: str) -> Optional[List[int]]:
 
 
 class _Tracer(FileTracer):
-    def __init__(self, source: str, table: List[int]) -> None:
+    def __init__(self, source: str, table: Optional[List[int]]) -> None:
         self._source = source
-        self._table = table
-        if table == list(range(len(table))):
+        self._table = table or []
+        if table is None or table == list(range(len(table))):
             # Lines map 1:1: answer in C (an attrgetter of two names returns a tuple), no Python frame
             # per line event.
             self.line_number_range = operator.attrgetter("f_lineno", "f_lineno")  # type: ignore[method-assign]
@@ -106,10 +114,16 @@ class FmuBundles(CoveragePlugin):
 
     def file_tracer(self, filename: str) -> Optional[FileTracer]:
         m = _BUNDLED.match(os.path.basename(filename))
-        if not m:
-            return None
         if filename not in self._seen:
-            self._seen[filename] = self._claim(filename, m.group(1))
+            if m:
+                self._seen[filename] = self._claim(filename, m.group(1))
+            elif os.path.realpath(filename).startswith(_RUNTIME) and filename.endswith(".py"):
+                # A runtime module run directly (a unit test, the direct loop) is claimed as well, 1:1: a file
+                # measured with and without this plugin in two processes (pytest-xdist's workers) cannot be
+                # combined ("Conflicting file tracer name").
+                self._seen[filename] = _Tracer(filename, None)
+            else:
+                self._seen[filename] = None
         return self._seen[filename]
 
     def _claim(self, filename: str, flat: str) -> Optional[_Tracer]:

@@ -46,7 +46,7 @@ if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
 from fmpy.fmi2 import FMU2Slave  # noqa: E402
 from fmu_lifetime import Watch, abandon, proxied_callbacks, retake_logger_proxy  # noqa: E402
 
-from scara_cosim.fmutools import build  # noqa: E402
+import orch_helpers  # noqa: E402
 
 try:
     from hypothesis import HealthCheck, settings
@@ -179,8 +179,7 @@ def fmus(tmp_path_factory) -> Dict[str, BuiltFmu]:
     """Both FMUs built once into a temporary folder and extracted once: model -> BuiltFmu."""
     from scara_cosim.fmutools import pythonfmu_exit
     pythonfmu_exit.install()      # these instances bypass the master: release pythonfmu's state at exit
-    out = tmp_path_factory.mktemp("fmus")
-    built = build.build_all(out)
+    built = orch_helpers.built(tmp_path_factory)        # the one build of the test process
     result = {}
     for b in built:
         md = fmpy.read_model_description(str(b.path))

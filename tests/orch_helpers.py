@@ -24,17 +24,22 @@ from scara_cosim.system.arm import COLUMNS
 
 ROOT = Path(__file__).resolve().parent.parent
 
-_BUILT: Dict[str, Path] = {}
+_BUILT: Dict[str, List[build.Built]] = {}
+
+
+def built(tmp_path_factory) -> List[build.Built]:
+    """The FMUs (build.build_all), built once per test process into one folder that no test writes into."""
+    if "fmus" not in _BUILT:
+        out = tmp_path_factory.mktemp("orch_fmus")
+        fmus = build.build_all(out)
+        assert sorted(b.model for b in fmus) == sorted(build.MODELS)
+        _BUILT["fmus"] = fmus
+    return _BUILT["fmus"]
 
 
 def built_fmus(tmp_path_factory) -> Path:
     """Folder holding ScaraPlant.fmu and DsmcController.fmu, built once per test process."""
-    if "dir" not in _BUILT:
-        out = tmp_path_factory.mktemp("orch_fmus")
-        built = build.build_all(out)
-        assert sorted(b.model for b in built) == sorted(build.MODELS)
-        _BUILT["dir"] = out
-    return _BUILT["dir"]
+    return built(tmp_path_factory)[0].path.parent
 
 
 def make_master(fmu_dir: Path) -> engines.Session:

@@ -27,7 +27,6 @@ import pytest
 import fmusim_host
 from interop_helpers import load, ours
 from scara_cosim import cli
-from scara_cosim.fmutools import build_fmi3, build_me
 from scara_cosim.interop import container
 from scara_cosim.system.arm import COLUMNS
 
@@ -37,20 +36,6 @@ GRID = np.arange(201) * DT
 START = {"b1": 0.3, "b2": 0.2, "grav": 9.81, "q1_0": 0.2, "q2_0": -0.4, "tau1": 5.0, "tau2": -2.0}
 CLOSED_LOOP = ["controller.computation_delay=true", "controller.lambda=7.5"]     # as test_interop_container
 TOL_CONTAINER = 1e-9
-
-
-@pytest.fixture(scope="module")
-def me_dir(tmp_path_factory) -> Path:
-    out = tmp_path_factory.mktemp("fmusim_me")
-    build_me.build_all(out)
-    return out
-
-
-@pytest.fixture(scope="module")
-def fmi3_dir(tmp_path_factory) -> Path:
-    out = tmp_path_factory.mktemp("fmusim_fmi3")
-    build_fmi3.build_all(out)
-    return out
 
 
 @pytest.fixture(params=["2", "3"], ids=["fmi2", "fmi3"])

@@ -34,13 +34,6 @@ PHI_WARNING = "controller.phi = 0.005 is not > controller.gamma = 0.01: the thes
 FMI3_WARNING, FMI3_ERROR = 1, 3                 # fmi3Warning, fmi3Error
 
 
-@pytest.fixture(scope="module")
-def fmi3_dir(tmp_path_factory) -> Path:
-    out = tmp_path_factory.mktemp("fmi3_fmus")
-    build_fmi3.build_all(out)
-    return out
-
-
 def _export(fmu_dir: Path, where: Path, name, sets):
     sc = scenario.load(name, sets)
     return sc, container.export(system(sc, fmu_dir), where / "ScaraClosedLoop.fmu")

@@ -41,13 +41,6 @@ MODIFIED = {"plant": {"M2": 0.7, "q1_0": 0.2, "b1": 0.3, "integrator": 1},
             "controller": {"lambda": 8.0, "alpha": 0.7, "M2": 0.6, "computation_delay": True}}
 
 
-@pytest.fixture(scope="module")
-def fmi3_dir(tmp_path_factory) -> Path:
-    out = tmp_path_factory.mktemp("fmi3_fmus")
-    build_fmi3.build_all(out)
-    return out
-
-
 def _rows(fmu_dir: Path, sc):
     """(RunInfo, rows) of our master; a run stops once |q1| or |q2| exceeds 100 rad (diverged)."""
     out = []

@@ -41,13 +41,6 @@ START = {"b1": 0.3, "b2": 0.2, "grav": 9.81, "q1_0": 0.2, "q2_0": -0.4}
 RTOL_CVODE = 1e-8
 
 
-@pytest.fixture(scope="module")
-def me_dir(tmp_path_factory) -> Path:
-    out = tmp_path_factory.mktemp("me_fmus")
-    build_me.build_all(out)
-    return out
-
-
 def _md(path: Path):
     return fmpy.read_model_description(str(path), validate=True)
 

@@ -80,6 +80,19 @@ def test_memory_of_a_streamed_run_does_not_keep_rows(tmp_path):
     assert (tmp_path / results.RESULT).is_file()
 
 
+def test_memory_of_a_run_without_a_folder_keeps_only_the_last_rows(monkeypatch):
+    """No CSV (sweeps): the sink keeps the last HISTORY_ROWS rows (whole chunks: fewer than HISTORY_ROWS
+    + one chunk) for the tail of an early stop, and drops the older ones."""
+    monkeypatch.setattr(results, "HISTORY_ROWS", 256)
+    data = _rows(4000, blow_up_at=10**9)
+    sink = results.ResultSink(None, _arm(1000.0), chunk=64)
+    assert _feed(sink, data) == 4000
+    sink.finish(complete=True)
+    kept = np.concatenate(list(sink._history))
+    assert 256 <= sink._history_rows == len(kept) < 256 + 64
+    assert np.array_equal(kept, data[-len(kept):])             # the last rows, as fed
+
+
 # -- the CSV text: every double read back exactly ------------------------------------------------
 def test_csv_rows_read_back_to_the_same_doubles(tmp_path):
     """Random doubles over the whole range, and the awkward ones (-0.0, the smallest denormal, the

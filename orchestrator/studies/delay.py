@@ -213,7 +213,7 @@ def study(out: Optional[Path], fmu_dir: Path, base_sc: scenario.Scenario, fracti
     if with_maps:
         result["maps"] = maps(out, fmu_dir, base_sc, map_cells, workers, not quiet, name)
     write_tables(out, result)
-    result["figures"] = [str(delay_figures.limits_figure(out / "delay_limits.png", curve, points, result))]
+    result["figures"] = [str(delay_figures.limits_figure(out / "delay_limits.png", curve, points, result, X_TOP))]
     if with_maps:
         result["figures"].append(str(delay_figures.maps_figure(out / "delay_maps.png",
                                                                [out / "maps" / law for law in laws.LAWS])))

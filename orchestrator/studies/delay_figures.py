@@ -14,17 +14,17 @@ COLORS = {"thesis": "tab:blue", "implicit": "tab:red", "predictor": "tab:green",
           "super-twisting": "tab:orange"}
 
 
-def limits_figure(path: Path, curve: Dict[str, Any], points: List[Dict[str, Any]], result: Dict[str, Any]) -> Path:
+def limits_figure(path: Path, curve: Dict[str, Any], points: List[Dict[str, Any]], result: Dict[str, Any],
+                  x_top: float) -> Path:
     """Figure 1: the inside loop's limit in lambda Ts against the delay fraction d (curves: analysis,
-    model zoh_fractional; markers: co-simulated bisection brackets at fixed lambda)."""
-    from scara_cosim.studies.delay import X_TOP
-
+    model zoh_fractional; markers: co-simulated bisection brackets at fixed lambda); a limit above
+    ``x_top`` (lambda Ts, or none) is drawn at the top."""
     plt = pyplot()
     fig, ax = plt.subplots(figsize=(8, 5.5))
     d = np.asarray(curve["d"])
     for law, color in COLORS.items():
         if law in curve:                  # super-twisting has no analysed curve: its points only
-            y = np.array([np.nan if v is None else min(v, X_TOP * 1.2) for v in curve[law]], float)
+            y = np.array([np.nan if v is None else min(v, x_top * 1.2) for v in curve[law]], float)
             ax.plot(d, y, color=color, lw=2, ls="--" if law == "disturbance-estimate" else "-",
                     label=f"{law} (analysis)")
         for r in (p for p in points if p["law"] == law):
@@ -34,11 +34,11 @@ def limits_figure(path: Path, curve: Dict[str, Any], points: List[Dict[str, Any]
                 ax.errorbar([r["d"]], [mid], yerr=[[mid - lo], [hi - mid]], fmt="o", color=color, ms=6,
                             capsize=3, mec="k")
             elif lo is not None:          # converged at the top of the range: the limit is above it
-                ax.plot([r["d"]], [min(lo, X_TOP)], marker="^", color=color, ms=9, mec="k", ls="")
+                ax.plot([r["d"]], [min(lo, x_top)], marker="^", color=color, ms=9, mec="k", ls="")
             elif hi is not None:          # not converged even at the smallest lambda Ts tried
                 ax.plot([r["d"]], [0.0], marker="v", color=color, ms=9, mec="k", ls="")
     ax.set_yscale("symlog", linthresh=0.1)
-    ax.set_ylim(0.0, X_TOP * 1.3)
+    ax.set_ylim(0.0, x_top * 1.3)
     ax.set_xlim(-0.02, 1.02)
     ax.set_xlabel("delay fraction d (torque of sample k acts from t_k + d Ts)")
     ax.set_ylabel("largest stable lambda Ts, inside loop")

@@ -4,7 +4,8 @@ Where it comes from (the first that is given wins):
 
 * ``SCARA_COSIM_FMUSIM``: the fmusim binary, or a ``build.sh`` that builds it;
 * ``build.sh`` of the shared tools beside the checkout, ``<repo>/../shared/tools/fmusim/build.sh`` (for a
-  git worktree, beside its main checkout too).
+  git worktree, beside its main checkout too; for a clone of a repository on this machine, beside that
+  repository too, as a fresh clone of CI is).
 
 ``build.sh`` builds fmusim into the user cache once (about two minutes; it installs its build dependencies
 with apt when they are missing) and prints the binary's path last; later runs find it built and only print
@@ -112,12 +113,32 @@ def _main_checkout(root: Path) -> Optional[Path]:
     return (gitdir / common.read_text(encoding="utf-8").strip()).resolve().parent
 
 
+def _origin(root: Path) -> Optional[Path]:
+    """The folder the checkout ``root`` was cloned from, when its ``origin`` is a path on this machine."""
+    config = root / ".git" / "config"
+    if not config.is_file():
+        return None
+    import configparser
+    parser = configparser.ConfigParser(strict=False, interpolation=None)
+    try:
+        parser.read_string(config.read_text(encoding="utf-8", errors="replace"))
+    except configparser.Error:
+        return None
+    url = parser.get('remote "origin"', "url", fallback="")
+    if url.startswith("file://"):
+        url = url[len("file://"):]
+    if not url or "://" in url or ":" in url.split("/")[0]:      # another machine (https://, ssh, host:path)
+        return None
+    path = (root / url).resolve()
+    return path.parent if path.name == ".git" else path
+
+
 def candidates(root: Path = ROOT) -> List[Path]:
     """Where build.sh is looked for, in order, without ``SCARA_COSIM_FMUSIM``."""
     found = [root.parent / TOOL]
-    main = _main_checkout(root)
-    if main is not None and main.parent / TOOL not in found:
-        found.append(main.parent / TOOL)
+    for other in (_main_checkout(root), _origin(root)):
+        if other is not None and other.parent / TOOL not in found:
+            found.append(other.parent / TOOL)
     return found
 
 

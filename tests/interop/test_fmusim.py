@@ -155,6 +155,20 @@ def test_build_sh_is_looked_for_beside_the_checkout_and_beside_its_main_checkout
     assert fmusim_host.candidates(main) == [tmp_path / fmusim_host.TOOL]
 
 
+def test_build_sh_is_looked_for_beside_the_repository_a_clone_was_made_from(tmp_path):
+    """A fresh clone (as CI makes) of a repository on this machine looks beside that repository too; a
+    clone of a remote repository does not."""
+    for url, want in (("/work/x/main", [Path("/work/x/shared/tools/fmusim/build.sh")]),
+                      ("file:///work/x/main/.git", [Path("/work/x/shared/tools/fmusim/build.sh")]),
+                      ("../../main", [tmp_path / fmusim_host.TOOL]),
+                      ("https://github.com/x/scara-cosim.git", []), ("git@github.com:x/scara-cosim.git", [])):
+        clone = tmp_path / "ci" / "clone"
+        (clone / ".git").mkdir(parents=True, exist_ok=True)
+        (clone / ".git" / "config").write_text(f'[core]\n\tbare = false\n[remote "origin"]\n\turl = {url}\n'
+                                               f'\tfetch = +refs/heads/*:refs/remotes/origin/*\n')
+        assert fmusim_host.candidates(clone) == [tmp_path / "ci" / fmusim_host.TOOL] + want, url
+
+
 def test_the_variable_names_a_missing_file(monkeypatch, tmp_path):
     monkeypatch.setenv(fmusim_host.ENV, str(tmp_path / "none"))
     with pytest.raises(fmusim_host.Unavailable) as err:

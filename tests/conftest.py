@@ -244,14 +244,32 @@ class ReproduceRun(NamedTuple):
 
 @pytest.fixture(scope="session")
 def reproduce_run(tmp_path_factory) -> ReproduceRun:
-    """The thesis table (15 runs of 8 s, their figures, the energy check) made once per worker, through the
-    API with its progress bar on (stderr captured), for every test that checks a reproduce report."""
+    """The thesis table (15 runs of 8 s, their figures, the energy check) made once per test session,
+    through the API with its progress bar on (stderr captured), for every test that checks a reproduce
+    report; no test writes into its folder.  Under pytest-xdist the first worker to need it makes it in the
+    session's shared temporary folder, under a lock, and the others read it there."""
     import contextlib
+    import fcntl
     import io
+    import os
+    import pickle
 
     import scara_cosim
-    out = tmp_path_factory.mktemp("reproduce") / "report"
-    err = io.StringIO()
-    with contextlib.redirect_stderr(err):        # the project's FMUs (built when missing or stale), as the CLI
-        table = scara_cosim.reproduce(out, stop_time=8.0, workers=2, progress=True)
-    return ReproduceRun(table, out, err.getvalue())
+
+    def make(out: Path) -> ReproduceRun:
+        err = io.StringIO()
+        with contextlib.redirect_stderr(err):    # the project's FMUs (built when missing or stale), as the CLI
+            table = scara_cosim.reproduce(out, stop_time=8.0, workers=2, progress=True)
+        return ReproduceRun(table, out, err.getvalue())
+
+    if "PYTEST_XDIST_WORKER" not in os.environ:
+        return make(tmp_path_factory.mktemp("reproduce") / "report")
+    shared = tmp_path_factory.getbasetemp().parent / "reproduce"       # this session's, for every worker
+    shared.mkdir(exist_ok=True)
+    with open(shared / "lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        made = shared / "run.pickle"
+        if not made.exists():
+            run = make(shared / "report")
+            made.write_bytes(pickle.dumps(run))
+        return pickle.loads(made.read_bytes())

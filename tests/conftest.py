@@ -270,6 +270,5 @@ def reproduce_run(tmp_path_factory) -> ReproduceRun:
         fcntl.flock(lock, fcntl.LOCK_EX)
         made = shared / "run.pickle"
         if not made.exists():
-            run = make(shared / "report")
-            made.write_bytes(pickle.dumps(run))
-        return pickle.loads(made.read_bytes())
+            made.write_bytes(pickle.dumps(tuple(make(shared / "report"))))   # a tuple: this module's name is
+        return ReproduceRun(*pickle.loads(made.read_bytes()))                # not importable under pytest

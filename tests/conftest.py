@@ -43,6 +43,20 @@ if "MPLCONFIGDIR" not in os.environ:
 if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
     signal.signal(signal.SIGINT, signal.default_int_handler)
 
+
+# Under `pytest --cov` a forked child (the process pool of a sweep, a study or reproduce) inherits
+# coverage's tracer, and runs its FMU loops several times slower under it; a pool worker then leaves
+# through os._exit, so what it traced is never saved.  It drops the tracer at birth: the same lines,
+# untraced, and the same coverage (the lines the workers run are measured where the tests run them
+# in-process).  Subprocesses (fork + exec) start clean anyway.
+def _drop_inherited_tracer() -> None:
+    import sys
+    import threading
+    sys.settrace(None)
+    threading.settrace(None)  # type: ignore[arg-type]
+
+
+os.register_at_fork(after_in_child=_drop_inherited_tracer)
 from fmpy.fmi2 import FMU2Slave  # noqa: E402
 from fmu_lifetime import Watch, abandon, proxied_callbacks, retake_logger_proxy  # noqa: E402
 

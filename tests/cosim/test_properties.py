@@ -35,7 +35,9 @@ from scara_cosim.system import scenario
 from scara_cosim.system.arm import COLUMNS
 
 OUTCOMES = ("converged", "chattering", "diverged")
-SETTINGS = settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+# derandomize: the same 300 designs in every run (a fresh random draw once held a design whose plant
+# integrates slowly, and the test took 150 s instead of 20 s)
+SETTINGS = settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow], derandomize=True)
 
 
 @pytest.fixture(scope="module")

@@ -17,9 +17,6 @@ def fmu_dir(tmp_path_factory):
     return H.built_fmus(tmp_path_factory)
 
 
-# 20 s runs of four laws, untraced (pytest-cov's no_cover): the band study's lines run traced in
-# tests/studies/test_every_law.py (every law, 1 s runs)
-@pytest.mark.no_cover
 def test_band_at_a_set_point_is_the_derived_band_and_its_slope_is_one(fmu_dir, tmp_path):
     res = band.band_study(tmp_path / "band", fmu_dir, ts="0.01:0.1:3", stop_time=20.0,   # settled: the fixed point
                           laws="0,1,2,3")
